@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Install greenhouse_ros and its pinned dependencies into a virtual environment (default .venv).
+#   tools/install.sh          runtime dependencies
+#   tools/install.sh --test   plus the test tools
+# torch comes first and pinned (requirements.txt), so nothing pulls a multi-GB CUDA build.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=${GREENHOUSE_VENV:-.venv}
+python=${PYTHON:-$(command -v python3.11 || command -v python3)}
+
+if [ ! -x "$venv/bin/python" ]; then
+  echo "install: creating $venv with $($python --version)" >&2
+  "$python" -m venv "$venv"
+fi
+pip=("$venv/bin/python" -m pip install --quiet --disable-pip-version-check)
+"${pip[@]}" "$(grep -E '^torch==' requirements.txt)"
+"${pip[@]}" -r requirements.txt
+if [ "${1:-}" = "--test" ]; then
+  "${pip[@]}" -r requirements-test.txt
+fi
+"${pip[@]}" --no-deps --no-build-isolation -e .
+echo "install: done ($venv)" >&2
