@@ -1,0 +1,84 @@
+"""Input limits and output bounds of the economic MPC (SPEC §3), shared by every controller."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from greenhouse_ros.errors import require
+from greenhouse_ros.weather.weather import NIGHT_RADIATION
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """Box and rate limits on u = [CO2 mg m-2 s-1, ventilation mm s-1, heating W m-2]."""
+
+    u_max: tuple[float, float, float] = (1.2, 7.5, 150.0)
+    """Upper bounds of u (the lower bounds are 0)."""
+    rate_fraction: float = 0.1
+    """Largest change per 900 s step, as a fraction of u_max, including the first move."""
+
+    def __post_init__(self) -> None:
+        require(len(self.u_max) == 3 and all(v > 0 for v in self.u_max), 'u_max', self.u_max,
+                'three values > 0')
+        require(0 < self.rate_fraction <= 1, 'rate_fraction', self.rate_fraction, 'in (0, 1]')
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        return np.array(self.u_max, dtype=float)
+
+    @property
+    def rate(self) -> NDArray[np.float64]:
+        """Largest |u(k) - u(k-1)| (3,)."""
+        return self.rate_fraction * self.upper
+
+    def project(self, u: NDArray[np.float64], u_prev: NDArray[np.float64],
+                night: bool) -> NDArray[np.float64]:
+        """The admissible input nearest to `u` (per component).
+
+        At night CO2 injection goes to 0, or as close to 0 as the rate limit allows: both
+        rules are hard, so the night rule yields to the rate limit only while ramping down.
+        """
+        low = np.maximum(0.0, u_prev - self.rate)
+        high = np.minimum(self.upper, u_prev + self.rate)
+        if night:
+            high = high.copy()
+            high[0] = low[0]
+        return np.clip(np.nan_to_num(u, nan=0.0), low, np.maximum(low, high))
+
+    def admissible(self, u: NDArray[np.float64], u_prev: NDArray[np.float64], night: bool,
+                   tol: float = 1e-7) -> bool:
+        """Whether u respects the box, the rate limit against u_prev and the night rule."""
+        return bool(np.all(np.abs(self.project(u, u_prev, night) - u) <= tol * (1 + self.upper)))
+
+
+@dataclass(frozen=True)
+class OutputBounds:
+    """Soft bounds on y = [dry weight g m-2, CO2 ppm, temperature °C, RH %] (SPEC §3)."""
+
+    co2_max_ppm: float = 1000.0
+    """Upper bound of indoor CO2 [ppm]."""
+    rh_min_pct: float = 50.0
+    """Lower bound of relative humidity [%]."""
+    rh_max_pct: float = 85.0
+    """Upper bound of relative humidity [%]."""
+    night_temp_c: tuple[float, float] = (10.0, 15.0)
+    """(Tmin, Tmax) at night, d_rad < 10 W m-2 [°C]."""
+    day_temp_c: tuple[float, float] = (15.0, 20.0)
+    """(Tmin, Tmax) by day [°C]."""
+
+    def __post_init__(self) -> None:
+        for name in ('night_temp_c', 'day_temp_c'):
+            low, high = getattr(self, name)
+            require(low < high, name, getattr(self, name), 'Tmin < Tmax')
+        require(0 <= self.rh_min_pct < self.rh_max_pct <= 100, 'rh_max_pct', self.rh_max_pct,
+                'rh_min_pct < rh_max_pct <= 100')
+        require(self.co2_max_ppm > 0, 'co2_max_ppm', self.co2_max_ppm, '> 0')
+
+    def temperature(self, d_rad: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        """(Tmin, Tmax) [°C] for radiation values d_rad [W m-2], element-wise."""
+        night = np.asarray(d_rad) < NIGHT_RADIATION
+        return (np.where(night, self.night_temp_c[0], self.day_temp_c[0]),
+                np.where(night, self.night_temp_c[1], self.day_temp_c[1]))
