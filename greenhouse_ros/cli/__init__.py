@@ -1,0 +1,1 @@
+"""Command-line interface: `greenhouse-ros <subcommand>`, one module per subcommand."""

@@ -1,0 +1,43 @@
+"""`greenhouse-ros`: the command-line entry point; each subcommand lives in its own module."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from greenhouse_ros import __version__
+from greenhouse_ros.cli import simulate
+from greenhouse_ros.errors import GreenhouseError
+
+SUBCOMMANDS = {
+    'simulate': (simulate, 'run a closed loop in-process (no ROS) and score it'),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='greenhouse-ros',
+        description='Lettuce greenhouse (van Henten) under economic and neural MPC.')
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    sub = parser.add_subparsers(dest='command', required=True)
+    for name, (module, text) in SUBCOMMANDS.items():
+        module.add_arguments(sub.add_parser(name, help=text, description=text))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    module, _ = SUBCOMMANDS[args.command]
+    try:
+        return module.main(args)
+    except (GreenhouseError, FileNotFoundError) as error:
+        print(f'greenhouse-ros {args.command}: error: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'greenhouse-ros {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
