@@ -1,0 +1,49 @@
+"""Input limits (box, rate, night CO2) and the day/night output bounds."""
+
+import numpy as np
+import pytest
+
+from greenhouse_ros.control import InputLimits, OutputBounds
+from greenhouse_ros.errors import ConfigError
+
+LIMITS = InputLimits()
+
+
+@pytest.mark.parametrize('u, u_prev, night, expected', [
+    ([0.5, 1.0, 50.0], [0.5, 1.0, 50.0], False, [0.5, 1.0, 50.0]),
+    ([1.2, 7.5, 150.0], [0.0, 0.0, 0.0], False, [0.12, 0.75, 15.0]),      # rate limited
+    ([-1.0, -1.0, -1.0], [0.05, 0.5, 5.0], False, [0.0, 0.0, 0.0]),       # box
+    ([1.2, 7.5, 150.0], [1.2, 7.5, 150.0], False, [1.2, 7.5, 150.0]),
+    ([1.0, 1.0, 1.0], [0.5, 1.0, 1.0], True, [0.38, 1.0, 1.0]),          # night ramp-down
+    ([1.0, 1.0, 1.0], [0.1, 1.0, 1.0], True, [0.0, 1.0, 1.0]),           # night: no CO2
+    ([np.nan, 1.0, 1.0], [0.0, 1.0, 1.0], False, [0.0, 1.0, 1.0]),       # NaN -> 0
+])
+def test_project(u, u_prev, night, expected):
+    projected = LIMITS.project(np.array(u), np.array(u_prev), night)
+    np.testing.assert_allclose(projected, expected, atol=1e-12)
+    assert LIMITS.admissible(projected, np.array(u_prev), night)
+
+
+def test_admissible_detects_each_violation():
+    prev = np.array([0.5, 3.0, 50.0])
+    assert not LIMITS.admissible(np.array([0.5, 3.0, 70.0]), prev, False)   # rate
+    assert not LIMITS.admissible(np.array([0.5, 3.0, 50.0]), prev, True)    # CO2 at night
+    assert not LIMITS.admissible(np.array([0.5, -0.1, 50.0]), prev, False)  # box
+    assert LIMITS.admissible(np.array([0.38, 3.0, 50.0]), prev, True)
+
+
+def test_temperature_bounds_follow_radiation():
+    t_min, t_max = OutputBounds().temperature(np.array([0.0, 9.99, 10.0, 500.0]))
+    np.testing.assert_array_equal(t_min, [10, 10, 15, 15])
+    np.testing.assert_array_equal(t_max, [15, 15, 20, 20])
+
+
+@pytest.mark.parametrize('make, message', [
+    (lambda: InputLimits(rate_fraction=0.0), 'rate_fraction=0.0'),
+    (lambda: InputLimits(u_max=(1.0, -1.0, 3.0)), r'u_max=\(1.0, -1.0, 3.0\)'),
+    (lambda: OutputBounds(day_temp_c=(20.0, 15.0)), r'day_temp_c=\(20.0, 15.0\)'),
+    (lambda: OutputBounds(rh_max_pct=120.0), 'rh_max_pct=120.0'),
+])
+def test_bad_configuration_names_the_field(make, message):
+    with pytest.raises(ConfigError, match=message):
+        make()

@@ -1,0 +1,106 @@
+"""The economic MPC: limits on every step, fallbacks, shooting variants, configuration."""
+
+from datetime import datetime
+
+import numpy as np
+import pytest
+
+from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import EconomicMPC, Measurement, MPCConfig, VanHentenPrediction
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.plant import VanHentenPlant, X0
+from greenhouse_ros.weather import NIGHT_RADIATION, synthetic_weather
+
+WEATHER = synthetic_weather(start=datetime(2014, 3, 20), days=1.5)
+
+
+def assert_limits_hold_on_every_step(trajectory, limits):
+    u_prev = np.zeros(3)
+    for k in range(trajectory.steps):
+        night = trajectory.d[k, 0] < NIGHT_RADIATION
+        assert limits.admissible(trajectory.u[k], u_prev, night), (
+            f'step {k}: u={trajectory.u[k]} after {u_prev} (night={night})')
+        u_prev = trajectory.u[k]
+
+
+def test_closed_loop_respects_bounds_rate_limits_and_night_rule():
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=12))
+    trajectory = run_closed_loop(mpc, WEATHER, forecast_steps=12)
+    assert all(trajectory.ok[:-1]), set(trajectory.status)
+    assert_limits_hold_on_every_step(trajectory, mpc.config.limits)
+    # It does something: doses CO2 by day and heats at night.
+    day = trajectory.d[:-1, 0] >= NIGHT_RADIATION
+    assert trajectory.u[:-1][day, 0].max() > 0.5
+    assert trajectory.u[:-1][~day, 2].max() > 10
+
+
+def test_first_move_is_rate_limited_against_the_applied_input():
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8))
+    y = VanHentenPlant().output(X0)
+    applied = np.array([0.0, 7.5, 0.0])   # fully open vents, no heating
+    u, status = mpc.act(Measurement(0, y, applied), WEATHER.forecast(0, 8))
+    assert status.ok
+    assert u[1] >= 7.5 - 0.75 - 1e-9 and u[2] <= 15.0 + 1e-9
+
+
+def test_forced_solver_failure_falls_back_and_the_loop_continues():
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8, max_iter=0))
+    trajectory = run_closed_loop(mpc, WEATHER, steps=20, forecast_steps=8)
+    assert not any(trajectory.ok[:-1])
+    assert set(trajectory.status[:-1]) == {'Maximum_Iterations_Exceeded'}
+    assert_limits_hold_on_every_step(trajectory, mpc.config.limits)
+
+
+def test_solver_exception_uses_the_previous_plan(monkeypatch):
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8))
+    y = VanHentenPlant().output(X0)
+    u0, status0 = mpc.act(Measurement(0, y, np.zeros(3)), WEATHER.forecast(0, 8))
+    assert status0.ok
+    planned_next = mpc._plan[:, 1].copy()
+
+    def broken(**_):
+        raise RuntimeError('solver crashed')
+
+    monkeypatch.setattr(mpc, '_solver', broken)
+    u1, status1 = mpc.act(Measurement(1, y, u0), WEATHER.forecast(1, 8))
+    assert not status1.ok and status1.fallback == 'previous_plan'
+    assert 'solver crashed' in status1.reason
+    night = WEATHER.d[1, 0] < NIGHT_RADIATION
+    np.testing.assert_allclose(u1, mpc.config.limits.project(planned_next, u0, night))
+
+
+def test_non_finite_measurement_holds_the_applied_input():
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8))
+    applied = np.array([0.0, 1.0, 20.0])
+    y = np.array([3.5, np.nan, 15.0, 70.0])
+    u, status = mpc.act(Measurement(0, y, applied), WEATHER.forecast(0, 8))
+    assert not status.ok and status.fallback == 'hold'
+    np.testing.assert_allclose(u, applied)
+
+
+def test_single_and_multiple_shooting_agree_on_the_first_move():
+    y = VanHentenPlant().output(np.array([0.05, 1e-3, 14.0, 0.009]))
+    measurement = Measurement(0, y, np.array([0.3, 1.0, 40.0]))
+    forecast = WEATHER.forecast(40, 12)   # a daytime window
+    moves = []
+    for shooting in ('multiple', 'single'):
+        mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=12, shooting=shooting))
+        u, status = mpc.act(measurement, forecast)
+        assert status.ok, status.reason
+        moves.append(u / mpc.config.limits.upper)
+    assert np.abs(moves[0] - moves[1]).max() < 1e-4, moves
+
+
+def test_warm_start_needs_fewer_iterations():
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=24))
+    trajectory = run_closed_loop(mpc, WEATHER, steps=12)
+    assert trajectory.iterations[0] > np.median(trajectory.iterations[1:12])
+
+
+@pytest.mark.parametrize('field, value', [
+    ('horizon', 0), ('horizon', 2.5), ('q_y', -1.0), ('shooting', 'triple'),
+    ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0),
+])
+def test_bad_configuration_names_the_field(field, value):
+    with pytest.raises(ConfigError, match=f'{field}={value!r}'):
+        MPCConfig(**{field: value})
