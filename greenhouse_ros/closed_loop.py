@@ -124,7 +124,8 @@ def run_closed_loop(controller: Controller, weather: Weather, *,
     u_applied = np.zeros(3) if u0 is None else np.asarray(u0, float)
     for k in range(n):
         y[k] = plant.output(x[k])
-        u[k], st = controller.act(Measurement(k, y[k], u_applied), weather.forecast(k, forecast_steps))
+        measurement = Measurement(k, y[k], u_applied)
+        u[k], st = controller.act(measurement, weather.forecast(k, forecast_steps))
         solve_time[k], iterations[k], ok[k], status[k] = (st.solve_time_s, st.iterations, st.ok,
                                                           st.reason)
         x[k + 1], report = plant.step(x[k], u[k], d[k])

@@ -1,4 +1,4 @@
-"""Errors shared by every stage: each names the field (or file and line) and the offending value."""
+"""Errors shared by every stage: each names the field (or file and line) and the bad value."""
 
 
 class GreenhouseError(Exception):

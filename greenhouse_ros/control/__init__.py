@@ -1,6 +1,6 @@
 """Control stage: controllers, prediction models and constraints (SPEC §3)."""
 
-from greenhouse_ros.control.base import ControlStatus, Controller, Measurement
+from greenhouse_ros.control.base import Controller, ControlStatus, Measurement
 from greenhouse_ros.control.constraints import InputLimits, OutputBounds
 from greenhouse_ros.control.economic_mpc import EconomicMPC, MPCConfig
 from greenhouse_ros.control.prediction import History, PredictionModel, VanHentenPrediction

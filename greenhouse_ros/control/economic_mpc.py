@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import time
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -124,11 +125,11 @@ class EconomicMPC:
         soft = ca.vertcat(*[sense * y[row, :] / rng - s[i, :]
                             for i, (_, row, sense, rng) in enumerate(_SOFT_ROWS)])
         moves = ca.horzcat(w[:, 0], w[:, 1:] - w[:, :-1])   # the first move is against u_prev
-        nlp = {'x': ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s)),
+        nlp: dict[str, Any] = {'x': ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s)),
                'f': (cost + penalty) / scale,
                'g': ca.vertcat(ca.vec(moves), *defects, ca.vec(soft)),
                'p': ca.vertcat(z0, ca.vec(d), y1_now)}
-        options = {
+        options: dict[str, Any] = {
             'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes',
             'ipopt.tol': c.tol, 'ipopt.acceptable_tol': max(1e-4, 10 * c.tol),
             'ipopt.max_iter': c.max_iter, 'ipopt.max_wall_time': c.max_wall_time_s,
@@ -236,7 +237,7 @@ class EconomicMPC:
         arguments = {'x0': np.clip(self._initial_guess(z0, w_prev, d_fc), lbx, ubx),
                      'p': np.r_[z0, d_fc.ravel(), y_now[0]],
                      'lbx': lbx, 'ubx': ubx, 'lbg': lbg, 'ubg': ubg}
-        if self._lam_x is not None:
+        if self._lam_x is not None and self._lam_g is not None:
             arguments['lam_x0'] = self._shifted(self._lam_x, self._blocks)
             arguments['lam_g0'] = self._shifted(self._lam_g, self._g_blocks)
         return arguments

@@ -4,13 +4,13 @@ They are reused for CSV columns, message layout labels, plot labels and dataclas
 """
 
 STATE_NAMES = ('x_dw', 'x_co2', 'x_temp', 'x_hum')
-"""x: crop dry weight [kg m-2], indoor CO2 [kg m-3], air temperature [°C], abs. humidity [kg m-3]."""
+"""x: crop dry weight [kg m-2], indoor CO2 [kg m-3], air temperature [°C], humidity [kg m-3]."""
 
 INPUT_NAMES = ('u_co2', 'u_vent', 'u_heat')
 """u: CO2 injection [mg m-2 s-1], ventilation [mm s-1], heating [W m-2]."""
 
 DISTURBANCE_NAMES = ('d_rad', 'd_co2', 'd_temp', 'd_hum')
-"""d: global radiation [W m-2], outdoor CO2 [kg m-3], outdoor temp. [°C], abs. humidity [kg m-3]."""
+"""d: global radiation [W m-2], outdoor CO2 [kg m-3], outdoor temp. [°C], humidity [kg m-3]."""
 
 OUTPUT_NAMES = ('y_dw', 'y_co2', 'y_temp', 'y_rh')
 """y: crop dry weight [g m-2], indoor CO2 [ppm], air temperature [°C], relative humidity [%]."""

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenhouse_ros.errors import GreenhouseError
-from greenhouse_ros.plant.integrate import STEP_S, rk4
+from greenhouse_ros.plant.integrate import rk4, STEP_S
 from greenhouse_ros.plant.names import DISTURBANCE_NAMES, INPUT_NAMES, STATE_NAMES
 from greenhouse_ros.plant.params import VanHentenParams
 from greenhouse_ros.plant.van_henten import CASADI, DEFAULT_PARAMS, output
@@ -44,7 +44,7 @@ def _checked(name: str, values: Any, labels: tuple[str, ...]) -> NDArray[np.floa
         raise PlantInputError(f'{name} has shape {v.shape}: expected ({len(labels)},) {labels}')
     bad = np.flatnonzero(~np.isfinite(v))
     if bad.size:
-        raise PlantInputError(f'{name}.{labels[bad[0]]}={v[bad[0]]!r} is not finite')
+        raise PlantInputError(f'{name}.{labels[bad[0]]}={float(v[bad[0]])!r} is not finite')
     return v
 
 

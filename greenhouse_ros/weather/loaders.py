@@ -49,14 +49,15 @@ def _origin_from_name(path: Path) -> datetime | None:
     return None
 
 
-def _read_rows(path: Path, *, skip: int, columns: int) -> tuple[NDArray[np.float64], int]:
-    """Numeric rows of a CSV after `skip` header records; errors name line and value."""
+def _read_rows(path: Path, *, skip: int,
+               columns: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Numeric rows of a CSV after `skip` header records, and the line number of each row."""
     rows: list[list[float]] = []
+    lines: list[int] = []
     with path.open(newline='', encoding='utf-8', errors='replace') as f:
         reader = csv.reader(f)
         for _ in range(skip):
             next(reader, None)
-        first_line = reader.line_num + 1
         for record in reader:
             if not record or all(not c.strip() for c in record):
                 continue
@@ -65,13 +66,14 @@ def _read_rows(path: Path, *, skip: int, columns: int) -> tuple[NDArray[np.float
                                          f'expected {columns}')
             try:
                 rows.append([float(c) for c in record])
+                lines.append(reader.line_num)
             except ValueError:
                 bad = next(c for c in record if not _is_float(c))
                 raise WeatherFormatError(
                     f'{path}:{reader.line_num}: {bad!r} is not a number') from None
     if not rows:
         raise WeatherFormatError(f'{path}: no data rows')
-    return np.array(rows), first_line
+    return np.array(rows), np.array(lines)
 
 
 def _is_float(text: str) -> bool:
@@ -82,21 +84,22 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def _check(path: Path, first_line: int, t: NDArray[np.float64],
+def _check(path: Path, lines: NDArray[np.int64], t: NDArray[np.float64],
            columns: dict[str, NDArray[np.float64]]) -> None:
     steps = np.diff(t)
     bad = np.flatnonzero(~np.isfinite(t[1:]) | (steps <= 0))
     if bad.size:
         i = int(bad[0]) + 1
-        raise WeatherFormatError(f'{path}:{first_line + i}: time {t[i]!r} s does not increase '
-                                 f'(previous {t[i - 1]!r} s)')
+        raise WeatherFormatError(f'{path}:{lines[i]}: time {float(t[i])!r} s does not '
+                                 f'increase (previous {float(t[i - 1])!r} s)')
     for quantity, values in columns.items():
         low, high = RAW_RANGE[quantity]
+        name, unit = quantity.split(' ', 1)
         bad = np.flatnonzero(~np.isfinite(values) | (values < low) | (values > high))
         if bad.size:
             i = int(bad[0])
-            raise WeatherFormatError(f'{path}:{first_line + i}: {quantity.split()[0]}='
-                                     f'{values[i]!r} {quantity.split()[1]} is outside '
+            raise WeatherFormatError(f'{path}:{lines[i]}: {name}={float(values[i])!r} '
+                                     f'{unit} is outside '
                                      f'[{low}, {high}]')
 
 
@@ -106,33 +109,33 @@ def _model_units(rad: NDArray, temp: NDArray, rh: NDArray, ppm: NDArray) -> NDAr
 
 
 def _greenlight(path: Path) -> tuple[NDArray, NDArray]:
-    a, first = _read_rows(path, skip=1, columns=9)
+    a, lines = _read_rows(path, skip=1, columns=9)
     t, rad, temp, ppm, rh = a[:, 0], a[:, 1], a[:, 3], a[:, 6], a[:, 8]
-    _check(path, first, t, {'radiation W m-2': rad, 'temperature °C': temp, 'CO2 ppm': ppm,
+    _check(path, lines, t, {'radiation W m-2': rad, 'temperature °C': temp, 'CO2 ppm': ppm,
                             'RH %': rh})
     return t, _model_units(rad, temp, rh, ppm)
 
 
 def _wur(path: Path) -> tuple[NDArray, NDArray]:
-    a, first = _read_rows(path, skip=0, columns=6)
+    a, lines = _read_rows(path, skip=0, columns=6)
     t, rad, temp, rh, ppm = a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 5]
-    _check(path, first, t, {'radiation W m-2': rad, 'temperature °C': temp, 'RH %': rh,
+    _check(path, lines, t, {'radiation W m-2': rad, 'temperature °C': temp, 'RH %': rh,
                             'CO2 ppm': ppm})
     return t, _model_units(rad, temp, rh, ppm)
 
 
 def _van_henten_csv(path: Path) -> tuple[NDArray, NDArray]:
-    a, first = _read_rows(path, skip=3, columns=5)
+    a, lines = _read_rows(path, skip=3, columns=5)
     t, temp, hum, co2, rad = a.T
-    _check(path, first, t, {'temperature °C': temp, 'humidity kg m-3': hum,
+    _check(path, lines, t, {'temperature °C': temp, 'humidity kg m-3': hum,
                             'CO2 kg m-3': co2, 'radiation W m-2': rad})
     return t, np.column_stack([np.maximum(rad, 0.0), co2, temp, hum])
 
 
 def _seljaar(path: Path) -> tuple[NDArray, NDArray]:
-    a, first = _read_rows(path, skip=1, columns=9)
+    a, lines = _read_rows(path, skip=1, columns=9)
     t, rad, temp, rh = a[:, 0], a[:, 1], a[:, 3], a[:, 8]
-    _check(path, first, t, {'radiation W m-2': rad, 'temperature °C': temp, 'RH %': rh})
+    _check(path, lines, t, {'radiation W m-2': rad, 'temperature °C': temp, 'RH %': rh})
     # The reference year's constant 320 ppm is replaced by today's 400 ppm (weather/README).
     return t, _model_units(rad, temp, rh, np.full_like(t, 400.0))
 

@@ -108,7 +108,7 @@ def synthetic_weather(*, start: datetime = DEFAULT_START, days: float = 40.0, se
     count = int(round(days * 86400.0 / step_s))
     year0 = datetime(start.year, 1, 1)
     skip = int(round((start - year0).total_seconds() / step_s))
-    years = []
+    years: list[NDArray[np.float64]] = []
     year = start.year
     while sum(len(y) for y in years) < skip + count:
         years.append(_generate_year(year, seed, step_s, tables))

@@ -46,7 +46,7 @@ class Weather:
             if bad.size:
                 k = int(bad[0])
                 raise WeatherFormatError(
-                    f'{self.source}: row {k}: {name}={d[k, j]!r} {UNITS[name]} is outside '
+                    f'{self.source}: row {k}: {name}={float(d[k, j])!r} {UNITS[name]} is outside '
                     f'[{low}, {high}] ({bad.size} such rows)')
         d.setflags(write=False)
         object.__setattr__(self, 'd', d)
@@ -57,7 +57,7 @@ class Weather:
     @property
     def time_s(self) -> NDArray[np.float64]:
         """Time of each row since `start` [s], (N,)."""
-        return np.arange(len(self)) * self.step_s
+        return np.arange(len(self), dtype=np.float64) * np.float64(self.step_s)
 
     @property
     def days(self) -> float:

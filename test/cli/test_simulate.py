@@ -27,8 +27,8 @@ def test_simulate_leaves_the_spec_files_and_prints_the_table(tmp_path):
     result = run('simulate', '--controller', 'mpc', '--days', '0.5', '--horizon', '8',
                  '--out', str(out))
     assert result.returncode == 0, result.stderr
-    assert {p.name for p in out.iterdir()} == {'trajectory.csv', 'scores.json', 'states.png',
-                                                'controls.png', 'weather.png'}
+    assert {p.name for p in out.iterdir()} == {
+        'trajectory.csv', 'scores.json', 'states.png', 'controls.png', 'weather.png'}
     scores = json.loads((out / 'scores.json').read_text())
     assert scores['steps'] == 48 and scores['controller'] == 'mpc8'
     assert scores['scenario'] == 'synthetic(seed=0) 2014-02-09 +0.5 d'

@@ -15,7 +15,8 @@ GREENLIGHT_HEADER = ('time,global radiation,wind speed,air temperature,sky tempe
 
 
 def greenlight_rows(n=12, step=300.0, temp=5.0):
-    return ''.join(f'{k * step},{10.0 * (k % 100)},2.0,{temp + 0.1 * (k % 50)},0.0,0.0,400.0,0.0,80.0\n'
+    # time, radiation, wind, temperature, sky temperature, ??, CO2 ppm, day number, RH
+    return ''.join(f'{k * step},{10.0 * (k % 100)},2.0,{temp + 0.1 * (k % 50)},0,0,400,0,80\n'
                    for k in range(n))
 
 
@@ -58,7 +59,8 @@ def test_converted_greenlight_file_matches_the_van_henten_units_file(shared_weat
 
 def test_wur_csv_and_npy_agree_on_the_benchmark_season(shared_weather):
     kwargs = {'start': datetime(2014, 2, 9), 'days': 40}
-    csv = load_weather(shared_weather / 'WurGlas2014' / 'outdoorWeatherWurGlas2014.csv', **kwargs)
+    wur = shared_weather / 'WurGlas2014' / 'outdoorWeatherWurGlas2014.csv'
+    csv = load_weather(wur, **kwargs)
     npy = load_weather(shared_weather / 'vanHenten_disturbances' / 'disturbances.npy', **kwargs)
     assert len(csv) == len(npy) == 3840
     np.testing.assert_allclose(csv.d.mean(axis=0), npy.d.mean(axis=0), rtol=0.01)
