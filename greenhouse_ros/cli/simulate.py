@@ -8,8 +8,11 @@ from pathlib import Path
 import sys
 
 from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import Controller
 from greenhouse_ros.errors import ConfigError
-from greenhouse_ros.scores import markdown_table, score, write_figures, write_scores_json
+from greenhouse_ros.scores import (markdown_table, score, Scores, write_figures,
+                                   write_scores_json)
+from greenhouse_ros.weather import Weather
 from greenhouse_ros.wiring import CONTROLLERS, make_controller, make_weather, scenario_name
 
 
@@ -21,8 +24,9 @@ def parse_date(text: str) -> datetime:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--controller', choices=CONTROLLERS, default='mpc',
-                        help='mpc: economic MPC on the van Henten model; rule: thermostat')
+    parser.add_argument('--controller', choices=CONTROLLERS, default=['mpc'], nargs='+',
+                        help='mpc: economic MPC on the van Henten model; rule: thermostat; '
+                             'several run one after the other on the same weather')
     parser.add_argument('--days', type=float, default=40.0, help='season length [days]')
     parser.add_argument('--weather', default='synthetic',
                         help="'synthetic' (embedded default) or a weather file path")
@@ -32,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
     parser.add_argument('--seed', type=int, default=0, help='seed of the synthetic weather')
     parser.add_argument('--out', type=Path, default=None,
-                        help='output folder (default runs/<controller>)')
+                        help='output folder (default runs/<controller>; with several '
+                             'controllers, one subfolder each)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
 
 
@@ -40,14 +45,25 @@ def main(args: argparse.Namespace) -> int:
     if args.days <= 0:
         raise ConfigError(f'days={args.days!r}: must be > 0')
     weather = make_weather(args.weather, start=args.start, days=args.days, seed=args.seed)
-    controller = make_controller(args.controller, horizon=args.horizon)
     scenario = scenario_name(weather)
-    out = args.out or Path('runs') / controller.name
-    out.mkdir(parents=True, exist_ok=True)
+    controllers = [make_controller(name, horizon=args.horizon) for name in args.controller]
+    rows = []
+    for controller in controllers:
+        if args.out is None:
+            out = Path('runs') / controller.name
+        else:
+            out = args.out / controller.name if len(controllers) > 1 else args.out
+        rows.append(_simulate_one(controller, weather, scenario, out, args))
+    print(markdown_table(rows))
+    return 0
 
+
+def _simulate_one(controller: Controller, weather: Weather, scenario: str, out: Path,
+                  args: argparse.Namespace) -> Scores:
     from tqdm import tqdm
+    out.mkdir(parents=True, exist_ok=True)
     with tqdm(total=len(weather), unit='step', desc=f'{controller.name} {scenario}',
-              file=sys.stderr, disable=None) as bar:
+              file=sys.stderr, mininterval=0.5 if sys.stderr.isatty() else 15.0) as bar:
         trajectory = run_closed_loop(controller, weather, forecast_steps=args.horizon,
                                      scenario=scenario, progress=lambda k: bar.update(1))
     scores = score(trajectory)
@@ -56,6 +72,6 @@ def main(args: argparse.Namespace) -> int:
     written = ['trajectory.csv', 'scores.json']
     if not args.no_figures:
         written += [p.name for p in write_figures(trajectory, out)]
-    print(markdown_table([scores]))
-    print(f'\n{scenario}: wrote {", ".join(written)} to {out}/')
-    return 0
+    print(f'{controller.name} on {scenario}: wrote {", ".join(written)} to {out}/',
+          file=sys.stderr)
+    return scores
