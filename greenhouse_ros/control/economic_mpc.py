@@ -125,10 +125,11 @@ class EconomicMPC:
         soft = ca.vertcat(*[sense * y[row, :] / rng - s[i, :]
                             for i, (_, row, sense, rng) in enumerate(_SOFT_ROWS)])
         moves = ca.horzcat(w[:, 0], w[:, 1:] - w[:, :-1])   # the first move is against u_prev
-        nlp: dict[str, Any] = {'x': ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s)),
-               'f': (cost + penalty) / scale,
-               'g': ca.vertcat(ca.vec(moves), *defects, ca.vec(soft)),
-               'p': ca.vertcat(z0, ca.vec(d), y1_now)}
+        nlp: dict[str, Any] = {
+            'x': ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s)),
+            'f': (cost + penalty) / scale,
+            'g': ca.vertcat(ca.vec(moves), *defects, ca.vec(soft)),
+            'p': ca.vertcat(z0, ca.vec(d), y1_now)}
         options: dict[str, Any] = {
             'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes',
             'ipopt.tol': c.tol, 'ipopt.acceptable_tol': max(1e-4, 10 * c.tol),
