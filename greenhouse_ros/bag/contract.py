@@ -1,0 +1,149 @@
+"""The message contract of the ROS graph (SPEC §7), in pure Python: topics, fields, encoding.
+
+Every topic between the nodes is a std_msgs/msg/Float64MultiArray holding a row-major table:
+
+    layout.dim[0] = (label 'sample' or 'step_ahead', size R, stride R * (F + 1))
+    layout.dim[1] = (label 'step,<field 1>,...,<field F>', size F + 1, stride F + 1)
+    layout.data_offset = 0
+    data = R rows of [step, field 1, ..., field F]
+
+so each row carries the simulated step it belongs to (step k is time k * 900 s) and the layout
+names every field. Vector topics have one row; the forecast has one row per step ahead, row i
+carrying step k + i. `/clock` is rosgraph_msgs/msg/Clock. A bag can be scored from this alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from greenhouse_ros.errors import ContractError
+from greenhouse_ros.plant.names import DISTURBANCE_NAMES, INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+
+CLOCK_TOPIC = '/clock'
+FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+STATUS_FIELDS = ('solve_time_s', 'iterations', 'ok', 'fallback')
+"""Controller status: solve time [s], solver iterations, 1 if the controller's own decision,
+fallback code (FALLBACK_CODES)."""
+FALLBACK_CODES = {'': 0, 'previous_plan': 1, 'hold': 2, 'deadline': 3}
+"""Codes of the status' fallback field: none, previous plan, held input, missed deadline."""
+METRIC_FIELDS = ('temp_violation_pct', 'hum_violation_pct', 'epi_hfl_m2', 'dry_matter_g_m2',
+                 'heating_kwh_m2', 'co2_kg_m2', 'rejected_messages')
+"""Running scores published by metrics_recorder (units in the names, SPEC §6)."""
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the contract: its name, the fields of a row, and whether rows > 1."""
+
+    name: str
+    fields: tuple[str, ...]
+    rows_label: str = 'sample'
+
+    @property
+    def labels(self) -> str:
+        return ','.join(('step', *self.fields))
+
+
+WEATHER = Topic('/greenhouse/weather', DISTURBANCE_NAMES)
+"""d(k) [W m-2, kg m-3, °C, kg m-3], published by weather_replayer at each step."""
+FORECAST = Topic('/greenhouse/weather_forecast', DISTURBANCE_NAMES, 'step_ahead')
+"""d(k), ..., d(k+N-1) over the controller's horizon, by weather_replayer."""
+MEASUREMENT = Topic('/greenhouse/measurement', OUTPUT_NAMES)
+"""y(k) [g m-2, ppm, °C, %], by plant_sim."""
+STATE = Topic('/greenhouse/state', STATE_NAMES)
+"""x(k) [kg m-2, kg m-3, °C, kg m-3], by plant_sim."""
+CONTROL = Topic('/greenhouse/control', INPUT_NAMES)
+"""u(k) requested by the controller [mg m-2 s-1, mm s-1, W m-2], by nmpc_controller."""
+APPLIED_CONTROL = Topic('/greenhouse/applied_control', INPUT_NAMES)
+"""u(k) the plant applies over [k, k+1), by plant_sim: the truth a bag is scored on."""
+CONTROLLER_STATUS = Topic('/greenhouse/controller_status', STATUS_FIELDS)
+"""How u(k) was decided, by nmpc_controller."""
+METRICS = Topic('/greenhouse/metrics', METRIC_FIELDS)
+"""Running scores up to step k, by metrics_recorder."""
+
+TOPICS = (WEATHER, FORECAST, MEASUREMENT, STATE, CONTROL, APPLIED_CONTROL, CONTROLLER_STATUS,
+          METRICS)
+BY_NAME = {t.name: t for t in TOPICS}
+
+
+@dataclass(frozen=True)
+class Sample:
+    """A decoded message: its step and its values, (F,) for vectors or (R, F) for tables."""
+
+    step: int
+    values: NDArray[np.float64]
+
+
+Dimension = tuple[str, int, int]
+"""(label, size, stride) of a MultiArrayDimension."""
+
+
+def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64]
+           ) -> tuple[list[Dimension], list[float]]:
+    """Layout dimensions and data of a message of `topic` for step k.
+
+    Raises:
+        ContractError: wrong number of values, or a non-finite value (named by field).
+    """
+    table = np.atleast_2d(np.asarray(values, dtype=float))
+    width = len(topic.fields)
+    if table.shape[1] != width or (topic.rows_label == 'sample' and table.shape[0] != 1):
+        raise ContractError(f'{topic.name}: {table.shape} values, expected {width} fields '
+                            f'{topic.fields}')
+    _check_finite(topic, step, table)
+    rows = table.shape[0]
+    steps = step + np.arange(rows, dtype=float)[:, None]
+    data = np.hstack([steps, table]).ravel().tolist()
+    dims = [(topic.rows_label, rows, rows * (width + 1)), (topic.labels, width + 1, width + 1)]
+    return dims, data
+
+
+def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
+           data_offset: int = 0) -> Sample:
+    """Check a message against the contract and return its step and values.
+
+    Raises:
+        ContractError: naming the topic, the field and the value that break the contract.
+    """
+    width = len(topic.fields) + 1
+    if len(dims) != 2:
+        raise ContractError(f'{topic.name}: layout has {len(dims)} dimensions, expected 2')
+    (rows_label, rows, rows_stride), (labels, size, stride) = dims
+    if labels != topic.labels:
+        raise ContractError(f'{topic.name}: field labels {labels!r}, expected {topic.labels!r}')
+    if rows_label != topic.rows_label or size != width or stride != width \
+            or rows_stride != rows * width or rows < 1 or data_offset != 0:
+        raise ContractError(f'{topic.name}: layout ({rows_label!r}, {rows}, {rows_stride}), '
+                            f'({size}, {stride}), offset {data_offset} does not describe '
+                            f'{topic.rows_label} rows of {width} values')
+    if topic.rows_label == 'sample' and rows != 1:
+        raise ContractError(f'{topic.name}: {rows} rows, expected 1')
+    if len(data) != rows * width:
+        raise ContractError(f'{topic.name}: {len(data)} values, layout says {rows * width}')
+    table = np.asarray(data, dtype=float).reshape(rows, width)
+    step = table[0, 0]
+    if not (math.isfinite(step) and step >= 0 and step == int(step)):
+        raise ContractError(f'{topic.name}: step={step!r} is not a step number')
+    expected_steps = step + np.arange(rows)
+    if not np.array_equal(table[:, 0], expected_steps):
+        raise ContractError(f'{topic.name}: row steps {table[:, 0].tolist()} are not '
+                            f'consecutive from {int(step)}')
+    values = table[:, 1:]
+    _check_finite(topic, int(step), values)
+    return Sample(int(step), values[0] if topic.rows_label == 'sample' else values)
+
+
+def _check_finite(topic: Topic, step: int, table: NDArray[np.float64]) -> None:
+    bad = np.argwhere(~np.isfinite(table))
+    if bad.size:
+        row, col = (int(v) for v in bad[0])
+        where = f'[{row}]' if topic.rows_label != 'sample' else ''
+        raise ContractError(f'{topic.name}: step {step}{where}: '
+                            f'{topic.fields[col]}={float(table[row, col])!r} is not finite')

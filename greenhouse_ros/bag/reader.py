@@ -1,0 +1,196 @@
+"""Read a run back from its MCAP file, knowing only the message contract (SPEC §7).
+
+Messages are decoded with the schema stored in the file (mcap_ros2), checked against the
+contract and assembled into the core's Trajectory; a message that breaks the contract is
+counted and skipped, as the live nodes drop it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Iterator
+
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+
+from greenhouse_ros.bag import contract
+from greenhouse_ros.bag.contract import Sample, Topic
+from greenhouse_ros.closed_loop import Trajectory
+from greenhouse_ros.errors import ContractError, GreenhouseError
+
+
+class BagFormatError(GreenhouseError, ValueError):
+    """A file is not an MCAP bag of this contract, or it was cut short."""
+
+
+@dataclass
+class TrajectoryAssembler:
+    """Collects decoded samples by topic and step, and builds the Trajectory they describe."""
+
+    samples: dict[str, dict[int, Sample]] = field(default_factory=dict)
+    rejected: int = 0
+    duplicates: int = 0
+
+    def add(self, topic: Topic, sample: Sample) -> None:
+        per_step = self.samples.setdefault(topic.name, {})
+        if sample.step in per_step:   # the first message of a step counts
+            self.duplicates += 1
+            return
+        per_step[sample.step] = sample
+
+    def add_message(self, topic_name: str, dims: list[contract.Dimension], data: Any,
+                    data_offset: int = 0) -> Sample | None:
+        """Check one Float64MultiArray against the contract; None (counted) if it breaks it."""
+        topic = contract.BY_NAME.get(topic_name)
+        if topic is None:
+            return None
+        try:
+            sample = contract.decode(topic, dims, data, data_offset)
+        except ContractError:
+            self.rejected += 1
+            return None
+        self.add(topic, sample)
+        return sample
+
+    def last_complete_step(self) -> int:
+        """The largest M such that measurements 0..M and weather 0..M exist, and inputs 0..M-1."""
+        measured = self.samples.get(contract.MEASUREMENT.name, {})
+        weather = self.samples.get(contract.WEATHER.name, {})
+        applied = self.samples.get(contract.APPLIED_CONTROL.name, {})
+        m = -1
+        while m + 1 in measured and m + 1 in weather and (m < 0 or m in applied):
+            m += 1
+        return m
+
+    def trajectory(self, *, controller: str = '', scenario: str = '',
+                   start: datetime | None = None, step_s: float = 900.0) -> Trajectory:
+        """Rows 0..M of the run (M = last_complete_step()).
+
+        Raises:
+            ContractError: not even step 0 was recorded.
+        """
+        m = self.last_complete_step()
+        if m < 0:
+            raise ContractError('no complete step: measurement and weather of step 0 missing')
+        rows = m + 1
+
+        def table(topic: Topic, width: int, n: int) -> np.ndarray:
+            per_step = self.samples.get(topic.name, {})
+            out = np.full((rows, width), np.nan)
+            for k in range(n):
+                if k in per_step:
+                    out[k] = per_step[k].values
+            return out
+
+        status = table(contract.CONTROLLER_STATUS, len(contract.STATUS_FIELDS), m)
+        ok = np.ones(rows, dtype=bool)
+        ok[:m] = np.nan_to_num(status[:m, 2], nan=1.0) > 0.5
+        return Trajectory(
+            d=table(contract.WEATHER, 4, rows), u=table(contract.APPLIED_CONTROL, 3, m),
+            x=table(contract.STATE, 4, rows), y=table(contract.MEASUREMENT, 4, rows),
+            solve_time_s=status[:, 0], iterations=np.nan_to_num(status[:, 1]).astype(np.int64),
+            status=[''] * rows, ok=ok, clamped=[''] * rows, controller=controller,
+            scenario=scenario, start=start, step_s=step_s,
+            meta={'rejected_messages': self.rejected, 'duplicate_messages': self.duplicates})
+
+
+@dataclass
+class Bag:
+    """What a bag holds: its trajectory, its metadata, and message counts per topic."""
+
+    path: Path
+    trajectory: Trajectory
+    metadata: dict[str, str]
+    counts: dict[str, int]
+    truncated: bool
+
+
+def _records(path: Path, allow_truncated: bool) -> Iterator[Any]:
+    with path.open('rb') as stream:
+        reader = StreamReader(stream, skip_magic=False)
+        try:
+            yield from reader.records
+        except InvalidMagic:
+            raise BagFormatError(f'{path}: not an MCAP file') from None
+        except (EndOfFile, McapError, ValueError) as error:
+            if not allow_truncated:
+                raise BagFormatError(
+                    f'{path}: truncated or corrupt ({type(error).__name__}): the recording '
+                    'was not finalised; --allow-truncated scores what it holds') from None
+            yield _TRUNCATED
+
+
+_TRUNCATED = object()
+
+
+def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
+    """Read and assemble a bag of this contract.
+
+    Raises:
+        FileNotFoundError: no such file.
+        BagFormatError: not MCAP, not the ROS 2 profile of this contract, or cut short
+            (unless allow_truncated, which keeps every complete record).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f'bag not found: {path}')
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    decoders: dict[int, Any] = {}
+    metadata: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    assembler = TrajectoryAssembler()
+    factory = DecoderFactory()
+    truncated = False
+    for record in _records(path, allow_truncated):
+        if record is _TRUNCATED:
+            truncated = True
+        elif isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Metadata) and record.name == 'greenhouse_ros':
+            metadata.update(record.metadata)
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                raise BagFormatError(f'{path}: message on unknown channel {record.channel_id}')
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic not in contract.BY_NAME:
+                continue
+            decoder = decoders.get(channel.id)
+            if decoder is None:
+                schema = schemas.get(channel.schema_id)
+                if schema is None or schema.name != contract.FLOAT64_MULTI_ARRAY:
+                    raise BagFormatError(f'{path}: {channel.topic} has schema '
+                                         f'{getattr(schema, "name", None)!r}, expected '
+                                         f'{contract.FLOAT64_MULTI_ARRAY}')
+                decoder = decoders[channel.id] = factory.decoder_for(
+                    channel.message_encoding, schema)
+                if decoder is None:
+                    raise BagFormatError(f'{path}: cannot decode {channel.message_encoding!r} '
+                                         f'with {schema.encoding!r} schemas')
+            try:
+                msg = decoder(record.data)
+            except Exception:   # a broken CDR payload is a rejected message, not a crash
+                assembler.rejected += 1
+                continue
+            dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
+            assembler.add_message(channel.topic, dims, msg.data, msg.layout.data_offset)
+    if not any(t.name in counts for t in contract.TOPICS):
+        raise BagFormatError(f'{path}: holds none of the greenhouse topics '
+                             f'({", ".join(sorted(counts)) or "no messages"})')
+    start = metadata.get('start')
+    try:
+        trajectory = assembler.trajectory(
+            controller=metadata.get('controller', ''), scenario=metadata.get('scenario', ''),
+            start=datetime.fromisoformat(start) if start else None,
+            step_s=float(metadata.get('step_s', 900.0)))
+    except ContractError as error:
+        raise BagFormatError(f'{path}: {error}') from None
+    return Bag(path, trajectory, metadata, counts, truncated)

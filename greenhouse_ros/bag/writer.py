@@ -1,0 +1,91 @@
+"""MCAP writer for runs of the graph: ROS 2 profile, ros2msg schemas, CDR messages (SPEC §7).
+
+Messages arrive as CDR bytes (from rclpy's serialiser or a raw subscription), so this module
+needs only the mcap package. Log time is simulated time. Chunks are written as they fill, so a
+file cut short keeps every complete chunk; `close()` writes the summary and footer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+from mcap.writer import CompressionType, Writer
+
+from greenhouse_ros import __version__
+from greenhouse_ros.bag.schema import message_definition
+
+INFINITE = (9223372036, 854775807)   # RMW_DURATION_INFINITE as rosbag2 writes it
+
+
+@dataclass(frozen=True)
+class OfferedQos:
+    """The QoS a publisher offers, as rosbag2 records it in `offered_qos_profiles`."""
+
+    depth: int
+    reliability: str = 'reliable'
+    durability: str = 'volatile'
+    history: str = 'keep_last'
+
+    def yaml(self) -> str:
+        """rosbag2's YAML (version 9: policies as strings; unset durations as 0)."""
+        def duration(name: str, value: tuple[int, int]) -> str:
+            return f'  {name}:\n    sec: {value[0]}\n    nsec: {value[1]}\n'
+        return (f'- history: {self.history}\n  depth: {self.depth}\n'
+                f'  reliability: {self.reliability}\n  durability: {self.durability}\n'
+                + duration('deadline', (0, 0)) + duration('lifespan', (0, 0))
+                + '  liveliness: automatic\n'
+                + duration('liveliness_lease_duration', (0, 0))
+                + '  avoid_ros_namespace_conventions: false\n')
+
+
+class BagWriter:
+    """Writes one MCAP file; register each topic once, then write CDR messages."""
+
+    def __init__(self, path: str | Path, *, metadata: dict[str, str] | None = None,
+                 chunk_size: int = 256 * 1024):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream: BinaryIO = self.path.open('wb')
+        self._writer = Writer(self._stream, chunk_size=chunk_size,
+                              compression=CompressionType.ZSTD)
+        self._writer.start(profile='ros2', library=f'greenhouse_ros {__version__}')
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence = 0
+        self.messages = 0
+        self._closed = False
+        if metadata:
+            self._writer.add_metadata('greenhouse_ros', {k: str(v) for k, v in metadata.items()})
+
+    def add_topic(self, topic: str, type_name: str, qos: OfferedQos) -> None:
+        if topic in self._channels:
+            return
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding='ros2msg',
+                data=message_definition(type_name).encode())
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding='cdr', schema_id=self._schemas[type_name],
+            metadata={'offered_qos_profiles': qos.yaml()})
+
+    def write(self, topic: str, cdr: bytes, log_time_ns: int, publish_time_ns: int | None = None
+              ) -> None:
+        """One message; log_time_ns is simulated time [ns]."""
+        self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns,
+                                 data=cdr, publish_time=publish_time_ns or log_time_ns,
+                                 sequence=self._sequence)
+        self._sequence += 1
+        self.messages += 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+
+    def close(self) -> None:
+        """Write the summary and footer; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.finish()
+        self._stream.close()
