@@ -32,6 +32,10 @@ setup(
     entry_points={
         'console_scripts': [
             'greenhouse-ros = greenhouse_ros.cli.main:main',
+            'weather_replayer = greenhouse_ros.nodes.weather_replayer:main',
+            'plant_sim = greenhouse_ros.nodes.plant_sim:main',
+            'nmpc_controller = greenhouse_ros.nodes.nmpc_controller:main',
+            'metrics_recorder = greenhouse_ros.nodes.metrics_recorder:main',
         ],
     },
 )

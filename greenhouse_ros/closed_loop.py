@@ -125,7 +125,8 @@ def run_closed_loop(controller: Controller, weather: Weather, *,
     for k in range(n):
         y[k] = plant.output(x[k])
         measurement = Measurement(k, y[k], u_applied)
-        u[k], st = controller.act(measurement, weather.forecast(k, forecast_steps))
+        requested, st = controller.act(measurement, weather.forecast(k, forecast_steps))
+        u[k], _ = plant.saturate(requested)
         solve_time[k], iterations[k], ok[k], status[k] = (st.solve_time_s, st.iterations, st.ok,
                                                           st.reason)
         x[k + 1], report = plant.step(x[k], u[k], d[k])

@@ -26,10 +26,11 @@ def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
     return load_weather(Path(source), start=start, days=days)
 
 
-def make_controller(name: str, *, horizon: int = 24) -> Controller:
+def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0) -> Controller:
     """A controller by name: 'mpc' (van Henten economic MPC) or 'rule' (thermostat)."""
     if name == 'mpc':
-        return EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=horizon))
+        return EconomicMPC(VanHentenPrediction(),
+                           MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s))
     if name == 'rule':
         return RuleBasedController()
     raise ConfigError(f'controller={name!r}: expected one of {", ".join(CONTROLLERS)}')

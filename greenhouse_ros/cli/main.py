@@ -6,11 +6,12 @@ import argparse
 import sys
 
 from greenhouse_ros import __version__
-from greenhouse_ros.cli import simulate
+from greenhouse_ros.cli import run, simulate
 from greenhouse_ros.errors import GreenhouseError
 
 SUBCOMMANDS = {
     'simulate': (simulate, 'run a closed loop in-process (no ROS) and score it'),
+    'run': (run, 'run the season through the ROS 2 graph (four processes) and score its bag'),
 }
 
 

@@ -23,18 +23,23 @@ def parse_date(text: str) -> datetime:
         raise argparse.ArgumentTypeError(f'start={text!r}: expected YYYY-MM-DD') from None
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--controller', choices=CONTROLLERS, default=['mpc'], nargs='+',
-                        help='mpc: economic MPC on the van Henten model; rule: thermostat; '
-                             'several run one after the other on the same weather')
+def add_weather_arguments(parser: argparse.ArgumentParser) -> None:
+    """--days, --weather, --start, --seed: the scenario, shared by simulate and run."""
     parser.add_argument('--days', type=float, default=40.0, help='season length [days]')
     parser.add_argument('--weather', default='synthetic',
                         help="'synthetic' (embedded default) or a weather file path")
     parser.add_argument('--start', type=parse_date, default=None,
                         help='first day YYYY-MM-DD (default: 2014-02-09 for synthetic weather, '
                              'else the start of the file)')
-    parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
     parser.add_argument('--seed', type=int, default=0, help='seed of the synthetic weather')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--controller', choices=CONTROLLERS, default=['mpc'], nargs='+',
+                        help='mpc: economic MPC on the van Henten model; rule: thermostat; '
+                             'several run one after the other on the same weather')
+    add_weather_arguments(parser)
+    parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
     parser.add_argument('--out', type=Path, default=None,
                         help='output folder (default runs/<controller>; with several '
                              'controllers, one subfolder each)')

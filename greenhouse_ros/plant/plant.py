@@ -18,6 +18,9 @@ from greenhouse_ros.plant.van_henten import CASADI, DEFAULT_PARAMS, output
 X0 = np.array([0.0035, 0.001, 15.0, 0.008])
 """Initial state of the public implementations [kg m-2, kg m-3, °C, kg m-3]."""
 
+ACTUATOR_MAX = np.array([1.2, 7.5, 150.0])
+"""Physical range of the actuators, [0, max] [mg m-2 s-1, mm s-1, W m-2] (SPEC §3)."""
+
 STATE_LOWER = np.array([0.0, 0.0, -50.0, 0.0])
 STATE_UPPER = np.array([np.inf, np.inf, 80.0, np.inf])
 """Physically admissible state box; a step that leaves it is clamped and reported."""
@@ -82,6 +85,12 @@ class VanHentenPlant:
         changed = ~finite | (clamped_values != x_next)
         report = StepReport(tuple(n for n, c in zip(STATE_NAMES, changed) if c))
         return clamped_values, report
+
+    def saturate(self, u: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
+        """The input the actuators can realise, [0, ACTUATOR_MAX], and whether it was cut."""
+        u = np.asarray(u, dtype=float)
+        realised = np.clip(u, 0.0, ACTUATOR_MAX)
+        return realised, bool(np.any(realised != u))
 
     def output(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Measured outputs y (4,) [g m-2, ppm, °C, %] of state x (4,)."""

@@ -1,0 +1,176 @@
+"""`greenhouse-ros run`: the four nodes as separate processes over DDS, then the bag's scores.
+
+Starts metrics_recorder, plant_sim, nmpc_controller and weather_replayer, waits for the season
+to end (the replayer exits), stops the others with SIGINT (the recorder finalises the bag),
+scores the bag and leaves in --out: run.mcap, trajectory.csv, scores.json, the figures and
+each node's log under logs/.
+"""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import time
+from typing import Callable, Mapping
+
+from greenhouse_ros.bag import read_bag
+from greenhouse_ros.cli.simulate import add_weather_arguments
+from greenhouse_ros.errors import GreenhouseError
+from greenhouse_ros.graph_config import (MetricsRecorderConfig, NMPCControllerConfig,
+                                         WeatherReplayerConfig)
+from greenhouse_ros.scores import markdown_table, score, write_figures, write_scores_json
+from greenhouse_ros.wiring import make_weather, scenario_name
+
+CONTROLLER_MODELS = {'mpc': 'van_henten', 'rule': 'rule'}
+_DAY = re.compile(r'day (\d+(?:\.\d+)?) of')
+
+
+class GraphError(GreenhouseError, RuntimeError):
+    """A node of the graph failed or the season did not finish in time."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--controller', choices=tuple(CONTROLLER_MODELS), default='mpc',
+                        help='mpc: economic MPC on the van Henten model; rule: thermostat')
+    add_weather_arguments(parser)
+    parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
+    parser.add_argument('--out', type=Path, default=None,
+                        help='output folder (default bags/<controller>-<wall time>)')
+    parser.add_argument('--real-time-factor', type=float, default=0.0,
+                        help='simulated seconds per wall second; 0 (default) = lock-step')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help="ROS_DOMAIN_ID of the graph (default: the environment's, else 0)")
+    parser.add_argument('--timeout-s', type=float, default=None,
+                        help='give up after this wall time [s] (default: none)')
+    parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+
+
+def _ros_args(params: Mapping[str, object]) -> list[str]:
+    args = ['--ros-args']
+    for name, value in params.items():
+        if isinstance(value, bool):
+            text = str(value).lower()
+        elif isinstance(value, str):   # YAML single quotes: a string, whatever it looks like
+            text = "'" + value.replace("'", "''") + "'"
+        else:
+            text = repr(value)
+        args += ['-p', f'{name}:={text}']
+    return args
+
+
+def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller: str,
+                  start: str) -> dict[str, list[str]]:
+    """The command line of each node, parameters validated by their config dataclasses."""
+    replayer = WeatherReplayerConfig(weather=str(args.weather), start=start,
+                                     days=float(args.days), seed=args.seed,
+                                     horizon=args.horizon,
+                                     real_time_factor=args.real_time_factor)
+    nmpc = NMPCControllerConfig(model=CONTROLLER_MODELS[args.controller], horizon=args.horizon)
+    recorder = MetricsRecorderConfig(bag_path=str(bag), scenario=scenario,
+                                     controller=controller, start=start)
+    python = [sys.executable, '-m']
+    sim_time = {'use_sim_time': True}   # everyone but the clock's owner
+    return {
+        'metrics_recorder': [*python, 'greenhouse_ros.nodes.metrics_recorder',
+                             *_ros_args({**sim_time, **vars(recorder)})],
+        'plant_sim': [*python, 'greenhouse_ros.nodes.plant_sim', *_ros_args(sim_time)],
+        'nmpc_controller': [*python, 'greenhouse_ros.nodes.nmpc_controller',
+                            *_ros_args({**sim_time, 'model': nmpc.model,
+                                        'horizon': nmpc.horizon})],
+        'weather_replayer': [*python, 'greenhouse_ros.nodes.weather_replayer',
+                             *_ros_args(vars(replayer))],
+    }
+
+
+def _stop(processes: dict[str, subprocess.Popen], grace_s: float = 20.0) -> None:
+    for p in processes.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace_s
+    for p in processes.values():
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _tail(path: Path, lines: int = 8) -> str:
+    text = path.read_text(errors='replace').splitlines() if path.exists() else []
+    return '\n'.join(text[-lines:])
+
+
+def run_graph(args: argparse.Namespace, out: Path, *,
+              progress: Callable[[float], None] | None = None) -> Path:
+    """Run the season through the graph; returns the bag path. Raises GraphError."""
+    weather = make_weather(args.weather, start=args.start, days=args.days, seed=args.seed)
+    scenario = scenario_name(weather)
+    start = f'{weather.start:%Y-%m-%d}' if weather.start else ''
+    controller = 'mpc' + str(args.horizon) if args.controller == 'mpc' else 'rule'
+    bag = out / 'run.mcap'
+    logs = out / 'logs'
+    logs.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    if args.domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(args.domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    processes: dict[str, subprocess.Popen] = {}
+    files = []
+    t0 = time.monotonic()
+    try:
+        for name, command in node_commands(args, bag, scenario, controller, start).items():
+            log = (logs / f'{name}.log').open('w')
+            files.append(log)
+            processes[name] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
+                                               env=env, stdin=subprocess.DEVNULL)
+        replayer = processes['weather_replayer']
+        while replayer.poll() is None:
+            for name, p in processes.items():
+                if p.poll() is not None and name != 'weather_replayer':
+                    raise GraphError(f'{name} exited with {p.returncode}:\n'
+                                     f'{_tail(logs / f"{name}.log")}')
+            if args.timeout_s is not None and time.monotonic() - t0 > args.timeout_s:
+                raise GraphError(f'the season did not finish within {args.timeout_s:g} s')
+            if progress is not None:
+                days = _DAY.findall((logs / 'weather_replayer.log').read_text(errors='replace'))
+                progress(float(days[-1]) if days else 0.0)
+            time.sleep(0.2)
+        if replayer.returncode != 0:
+            raise GraphError(f'weather_replayer exited with {replayer.returncode}:\n'
+                             f'{_tail(logs / "weather_replayer.log")}')
+    finally:
+        _stop(processes)
+        for f in files:
+            f.close()
+    return bag
+
+
+def main(args: argparse.Namespace) -> int:
+    out = args.out or Path('bags') / f'{args.controller}-{datetime.now():%Y%m%d-%H%M%S}'
+    from tqdm import tqdm
+    with tqdm(total=float(args.days), unit='day', desc=f'graph {args.controller}',
+              file=sys.stderr, mininterval=0.5 if sys.stderr.isatty() else 15.0,
+              bar_format='{l_bar}{bar}| {n:.0f}/{total:.0f} days [{elapsed}<{remaining}]') as bar:
+        def progress(days: float) -> None:
+            bar.update(days - bar.n)
+        t0 = time.monotonic()
+        bag_path = run_graph(args, out, progress=progress)
+        wall_s = time.monotonic() - t0
+    bag = read_bag(bag_path)
+    trajectory = bag.trajectory
+    scores = score(trajectory)
+    trajectory.write_csv(out / 'trajectory.csv')
+    write_scores_json(scores, out / 'scores.json')
+    if not args.no_figures:
+        write_figures(trajectory, out)
+    print(markdown_table([scores]))
+    print(f'{trajectory.steps} steps through the graph in {wall_s:.1f} s; wrote {out}/',
+          file=sys.stderr)
+    return 0

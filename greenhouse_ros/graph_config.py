@@ -1,0 +1,111 @@
+"""Configuration of the ROS graph's nodes, as dataclasses (no rclpy).
+
+Field names are the ROS parameter names, the keys of config/<node>.yaml and the flags of
+`greenhouse-ros run`, so validation lives here once; each field's description (with its unit)
+becomes the parameter's description, and `range` its allowed range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from datetime import datetime
+from typing import Any
+
+from greenhouse_ros.errors import ConfigError, require
+from greenhouse_ros.plant.plant import X0
+
+
+def _param(default: Any, description: str, range: tuple[float, float] | None = None) -> Any:
+    metadata = {'description': description, 'range': range}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+def parse_start(value: str) -> datetime | None:
+    """'' -> None, 'YYYY-MM-DD' -> datetime, anything else -> ConfigError."""
+    if not value:
+        return None
+    try:
+        return datetime.strptime(value, '%Y-%m-%d')
+    except ValueError:
+        raise ConfigError(f'start={value!r}: expected YYYY-MM-DD') from None
+
+
+def _check_ranges(config: Any) -> None:
+    for f in fields(config):
+        bounds = f.metadata.get('range')
+        if bounds is not None:
+            value = getattr(config, f.name)
+            require(bounds[0] <= value <= bounds[1], f.name, value,
+                    f'must be in [{bounds[0]}, {bounds[1]}]')
+
+
+@dataclass(frozen=True)
+class WeatherReplayerConfig:
+    """weather_replayer: owns the simulated clock and publishes weather and forecasts."""
+
+    weather: str = _param('synthetic', "'synthetic' (embedded default) or a weather file path")
+    start: str = _param('', 'first day YYYY-MM-DD; empty: 2014-02-09 (synthetic) or file start')
+    days: float = _param(40.0, 'season length [days]', (0.01, 3660.0))
+    seed: int = _param(0, 'seed of the synthetic weather', (0, 2 ** 31 - 1))
+    horizon: int = _param(24, 'forecast length [steps of 900 s]', (1, 96))
+    real_time_factor: float = _param(
+        0.0, 'simulated seconds per wall second; 0 = lock-step (as fast as the loop allows)',
+        (0.0, 1e6))
+    step_timeout_s: float = _param(
+        30.0, 'lock-step: re-publish the step after this wall time without an applied control '
+              '[s]', (0.1, 3600.0))
+    startup_timeout_s: float = _param(
+        60.0, 'wait at most this long for the other nodes before step 0 [s]', (0.0, 3600.0))
+    wait_for_graph: bool = _param(True, 'wait for plant, controller and recorder before step 0')
+
+    def __post_init__(self) -> None:
+        _check_ranges(self)
+        parse_start(self.start)
+
+
+@dataclass(frozen=True)
+class PlantSimConfig:
+    """plant_sim: the van Henten plant."""
+
+    initial_state: list[float] = _param(
+        list(X0), 'x(0): dry weight [kg m-2], CO2 [kg m-3], temperature [°C], humidity [kg m-3]')
+
+    def __post_init__(self) -> None:
+        require(len(self.initial_state) == 4, 'initial_state', self.initial_state,
+                'four values')
+
+
+@dataclass(frozen=True)
+class NMPCControllerConfig:
+    """nmpc_controller: the MPC (or the rule-based baseline) behind the control topic."""
+
+    model: str = _param('van_henten', "prediction model: 'van_henten' (the MPC baseline) or "
+                                      "'rule' (the thermostat, no prediction)")
+    horizon: int = _param(24, 'prediction horizon [steps of 900 s]', (1, 96))
+    max_wall_time_s: float = _param(2.0, 'time budget per solve [s]', (0.01, 600.0))
+
+    def __post_init__(self) -> None:
+        _check_ranges(self)
+        require(self.model in MODELS, 'model', self.model, f'one of {", ".join(MODELS)}')
+
+
+MODELS = ('van_henten', 'rule')
+
+
+@dataclass(frozen=True)
+class MetricsRecorderConfig:
+    """metrics_recorder: writes the run to MCAP and publishes running scores."""
+
+    bag_path: str = _param('', 'MCAP file to write; empty: bags/run-<wall time>.mcap')
+    metrics_period_steps: int = _param(4, 'publish running scores every N steps', (1, 10000))
+    scenario: str = _param('', 'scenario name stored in the bag metadata')
+    controller: str = _param('', 'controller name stored in the bag metadata')
+    start: str = _param('', 'season start YYYY-MM-DD stored in the bag metadata')
+    chunk_size_kib: int = _param(256, 'MCAP chunk size [KiB]; a cut-off file loses at most one',
+                                 (1, 65536))
+
+    def __post_init__(self) -> None:
+        _check_ranges(self)
+        parse_start(self.start)

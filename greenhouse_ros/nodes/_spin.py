@@ -1,0 +1,42 @@
+"""The one way every node starts, spins and stops (the Jazzy idiom of ros2/demos)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Callable
+
+# The PyPI ROS 2 wheels do not set AMENT_PREFIX_PATH; their share/ lives in this prefix.
+os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+# Discovery stays on this host unless the user opens it (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET).
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+import rclpy  # noqa: E402
+from rclpy.exceptions import ParameterException  # noqa: E402
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+
+from greenhouse_ros.errors import GreenhouseError  # noqa: E402
+
+
+def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Init, build the node, spin until shutdown or the node finishes; exit code 0 or 2."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, 'finished', False):
+            executor.spin_once(timeout_sec=0.5)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (GreenhouseError, FileNotFoundError, ParameterException) as error:
+        print(f'[ERROR] {error}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

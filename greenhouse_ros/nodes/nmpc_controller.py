@@ -1,0 +1,96 @@
+"""nmpc_controller: the economic MPC behind /greenhouse/control.
+
+For step k it waits for y(k), the forecast of step k and the control applied over step k-1
+(its rate limits are taken against what the plant really applied), then publishes u(k) and how
+it was decided. A message it cannot use is logged and dropped; until valid inputs arrive it
+holds its last output.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from greenhouse_ros.bag import contract
+from greenhouse_ros.bag.contract import Topic
+from greenhouse_ros.control import Measurement
+from greenhouse_ros.errors import ContractError
+from greenhouse_ros.graph_config import NMPCControllerConfig
+from greenhouse_ros.nodes import _qos
+from greenhouse_ros.nodes._messages import from_msg, to_msg
+from greenhouse_ros.nodes._params import declare_config
+from greenhouse_ros.nodes._spin import spin_node
+from greenhouse_ros.wiring import make_controller
+
+_INPUTS = (contract.MEASUREMENT, contract.FORECAST, contract.APPLIED_CONTROL)
+
+
+class NMPCController(Node):
+
+    def __init__(self) -> None:
+        super().__init__('nmpc_controller')
+        self.config = c = declare_config(self, NMPCControllerConfig)
+        self.controller = make_controller('rule' if c.model == 'rule' else 'mpc',
+                                          horizon=c.horizon, max_wall_time_s=c.max_wall_time_s)
+        self._inbox: dict[str, dict[int, np.ndarray]] = {t.name: {} for t in _INPUTS}
+        self._decided: dict[int, tuple[Float64MultiArray, Float64MultiArray]] = {}
+        self.rejected = 0
+        self._control_pub = self.create_publisher(Float64MultiArray, contract.CONTROL.name,
+                                                  _qos.STREAM)
+        self._status_pub = self.create_publisher(
+            Float64MultiArray, contract.CONTROLLER_STATUS.name, _qos.STREAM)
+        for topic in _INPUTS:
+            self.create_subscription(Float64MultiArray, topic.name, self._callback(topic),
+                                     _qos.STREAM)
+        self.get_logger().info(f'{self.controller.name}: model {c.model}, horizon {c.horizon}')
+
+    def _callback(self, topic: Topic) -> Callable[[Float64MultiArray], None]:
+        return lambda msg: self._on_input(topic, msg)
+
+    def _on_input(self, topic: Topic, msg: Float64MultiArray) -> None:
+        try:
+            sample = from_msg(topic, msg)
+        except ContractError as error:
+            self.rejected += 1
+            self.get_logger().error(f'dropped: {error}', throttle_duration_sec=2.0)
+            return
+        k = sample.step + 1 if topic is contract.APPLIED_CONTROL else sample.step
+        if k in self._decided:      # asked again (a lost message): answer the same
+            if topic is contract.MEASUREMENT:
+                for out, pub in zip(self._decided[k], (self._control_pub, self._status_pub)):
+                    pub.publish(out)
+            return
+        self._inbox[topic.name].setdefault(sample.step, sample.values)
+        self._decide(k)
+
+    def _decide(self, k: int) -> None:
+        y = self._inbox[contract.MEASUREMENT.name].get(k)
+        forecast = self._inbox[contract.FORECAST.name].get(k)
+        applied = (np.zeros(3) if k == 0
+                   else self._inbox[contract.APPLIED_CONTROL.name].get(k - 1))
+        if y is None or forecast is None or applied is None:
+            return
+        u, status = self.controller.act(Measurement(k, y, applied), forecast)
+        fallback = contract.FALLBACK_CODES.get(status.fallback, 0)
+        outputs = (to_msg(contract.CONTROL, k, u),
+                   to_msg(contract.CONTROLLER_STATUS, k, [status.solve_time_s, status.iterations,
+                                                          float(status.ok), fallback]))
+        self._control_pub.publish(outputs[0])
+        self._status_pub.publish(outputs[1])
+        if not status.ok:
+            self.get_logger().warn(f'step {k}: {status.reason}; fallback {status.fallback}')
+        self._decided = {k: outputs}   # only the latest answer can be asked for again
+        for box in self._inbox.values():
+            for old in [s for s in box if s < k]:
+                del box[old]
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(NMPCController, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

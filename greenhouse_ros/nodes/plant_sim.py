@@ -1,0 +1,109 @@
+"""plant_sim: the van Henten plant; measures y(k), applies the control in force over step k.
+
+On the weather of step k it integrates the previous step with the control in force and
+publishes y(k) and x(k); on a control for the current step it makes it the control in force
+and acknowledges it on the applied-control topic. A control that misses its step (real-time
+mode) leaves the last one in force, and that is what is acknowledged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from greenhouse_ros.bag import contract
+from greenhouse_ros.errors import ContractError
+from greenhouse_ros.graph_config import PlantSimConfig
+from greenhouse_ros.nodes import _qos
+from greenhouse_ros.nodes._messages import from_msg, to_msg
+from greenhouse_ros.nodes._params import declare_config
+from greenhouse_ros.nodes._spin import spin_node
+from greenhouse_ros.plant import VanHentenPlant
+
+
+class PlantSim(Node):
+
+    def __init__(self) -> None:
+        super().__init__('plant_sim')
+        self.config = declare_config(self, PlantSimConfig)
+        self.plant = VanHentenPlant()
+        self._x = np.array(self.config.initial_state, dtype=float)
+        self._step = -1                      # the step whose measurement was published
+        self._d = np.zeros(4)                 # d(step), set by the first weather message
+        self._u = np.zeros(3)                 # control in force
+        self._applied_step = -1               # last step whose control was acknowledged
+        self.rejected = 0
+        self._measurement_pub = self.create_publisher(
+            Float64MultiArray, contract.MEASUREMENT.name, _qos.STREAM)
+        self._state_pub = self.create_publisher(Float64MultiArray, contract.STATE.name,
+                                                _qos.STREAM)
+        self._applied_pub = self.create_publisher(
+            Float64MultiArray, contract.APPLIED_CONTROL.name, _qos.STREAM)
+        self.create_subscription(Float64MultiArray, contract.WEATHER.name, self._on_weather,
+                                 _qos.STREAM)
+        self.create_subscription(Float64MultiArray, contract.CONTROL.name, self._on_control,
+                                 _qos.STREAM)
+        self.get_logger().info(f'van Henten plant from x0={self._x.tolist()}')
+
+    def _reject(self, error: ContractError) -> None:
+        self.rejected += 1
+        self.get_logger().error(f'dropped: {error}', throttle_duration_sec=2.0)
+
+    def _on_weather(self, msg: Float64MultiArray) -> None:
+        try:
+            sample = from_msg(contract.WEATHER, msg)
+        except ContractError as error:
+            return self._reject(error)
+        k = sample.step
+        if k == self._step:          # the replayer said it again: so do we
+            self._publish(k)
+            return
+        if k != self._step + 1:
+            self.get_logger().error(f'{contract.WEATHER.name}: step {k} after step '
+                                    f'{self._step}: dropped')
+            return
+        if k > 0:
+            if self._applied_step < k - 1:   # missed deadline: the last control stays in force
+                self.get_logger().warn(f'no control for step {k - 1}: keeping '
+                                       f'{self._u.tolist()} in force')
+                self._acknowledge(k - 1)
+            self._x, report = self.plant.step(self._x, self._u, self._d)
+            if not report.ok:
+                self.get_logger().warn(f'step {k}: clamped {", ".join(report.clamped)}')
+        self._d = sample.values
+        self._step = k
+        self._publish(k)
+
+    def _publish(self, k: int) -> None:
+        self._measurement_pub.publish(to_msg(contract.MEASUREMENT, k, self.plant.output(self._x)))
+        self._state_pub.publish(to_msg(contract.STATE, k, self._x))
+        if self._applied_step == k:
+            self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u))
+
+    def _on_control(self, msg: Float64MultiArray) -> None:
+        try:
+            sample = from_msg(contract.CONTROL, msg)
+        except ContractError as error:
+            return self._reject(error)
+        if sample.step != self._step or self._applied_step == self._step:
+            self.get_logger().warn(f'{contract.CONTROL.name}: control for step {sample.step} '
+                                   f'at step {self._step}: dropped', throttle_duration_sec=2.0)
+            return
+        self._u, saturated = self.plant.saturate(sample.values)
+        if saturated:
+            self.get_logger().warn(f'step {sample.step}: control {sample.values.tolist()} '
+                                   f'saturated to {self._u.tolist()}')
+        self._acknowledge(sample.step)
+
+    def _acknowledge(self, k: int) -> None:
+        self._applied_step = k
+        self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u))
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(PlantSim, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,121 @@
+"""weather_replayer: owns the simulated clock; publishes /clock, the weather and its forecast.
+
+Lock-step (real_time_factor 0): step k+1 starts when the plant reports the control it applies
+over step k. Real time: a wall timer starts a step every 900 s / real_time_factor.
+"""
+
+from __future__ import annotations
+
+import time
+
+from builtin_interfaces.msg import Time
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+
+from greenhouse_ros.bag import contract
+from greenhouse_ros.errors import ContractError
+from greenhouse_ros.graph_config import parse_start, WeatherReplayerConfig
+from greenhouse_ros.nodes import _qos
+from greenhouse_ros.nodes._messages import from_msg, to_msg
+from greenhouse_ros.nodes._params import declare_config
+from greenhouse_ros.nodes._spin import spin_node
+from greenhouse_ros.wiring import make_weather, scenario_name
+
+# Who must be listening before step 0: (topic, publishers, subscribers) at least.
+_GRAPH = ((contract.WEATHER.name, 0, 2), (contract.FORECAST.name, 0, 2),
+          (contract.MEASUREMENT.name, 1, 2), (contract.CONTROL.name, 1, 2),
+          (contract.APPLIED_CONTROL.name, 1, 3))
+
+
+class WeatherReplayer(Node):
+
+    def __init__(self) -> None:
+        super().__init__('weather_replayer')
+        self.config = c = declare_config(self, WeatherReplayerConfig)
+        self.weather = make_weather(c.weather, start=parse_start(c.start), days=c.days,
+                                    seed=c.seed)
+        self.steps = len(self.weather)
+        self.finished = False
+        self._step = -1
+        self._last_publish = 0.0
+        self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, _qos.STREAM)
+        self._weather_pub = self.create_publisher(Float64MultiArray, contract.WEATHER.name,
+                                                  _qos.STREAM)
+        self._forecast_pub = self.create_publisher(Float64MultiArray, contract.FORECAST.name,
+                                                   _qos.STREAM)
+        self.create_subscription(Float64MultiArray, contract.APPLIED_CONTROL.name,
+                                 self._on_applied_control, _qos.STREAM)
+        self.create_subscription(Float64MultiArray, contract.MEASUREMENT.name,
+                                 self._on_measurement, _qos.STREAM)
+        self._started_at = time.monotonic()
+        period = 0.1 if c.real_time_factor == 0 else 900.0 / c.real_time_factor
+        self._timer = self.create_timer(min(period, 0.1) if c.real_time_factor == 0 else period,
+                                        self._on_timer)
+        mode = 'lock-step' if c.real_time_factor == 0 else f'real time x{c.real_time_factor:g}'
+        self.get_logger().info(f'{scenario_name(self.weather)}: {self.steps} steps of 900 s, '
+                               f'{mode}, forecast {c.horizon} steps')
+
+    # ---- stepping ----
+    def _publish_step(self, k: int) -> None:
+        self._step = k
+        self._last_publish = time.monotonic()
+        stamp = Time(sec=int(k * self.weather.step_s), nanosec=0)
+        self._clock_pub.publish(Clock(clock=stamp))
+        self._weather_pub.publish(to_msg(contract.WEATHER, k, self.weather.forecast(k, 1)[0]))
+        self._forecast_pub.publish(to_msg(contract.FORECAST, k,
+                                          self.weather.forecast(k, self.config.horizon)))
+        if k % 96 == 0 or k == self.steps:
+            self.get_logger().info(f'day {k / 96:g} of {self.steps / 96:g}')
+        else:
+            self.get_logger().debug(f'step {k}')
+
+    def _graph_ready(self) -> bool:
+        return all(self.count_publishers(t) >= pubs and self.count_subscribers(t) >= subs
+                   for t, pubs, subs in _GRAPH)
+
+    def _on_timer(self) -> None:
+        c = self.config
+        now = time.monotonic()
+        if self._step < 0:
+            waited = now - self._started_at
+            if not c.wait_for_graph or self._graph_ready() or waited > c.startup_timeout_s:
+                if c.wait_for_graph and waited > c.startup_timeout_s:
+                    self.get_logger().warn(
+                        f'starting without the whole graph after {waited:.0f} s')
+                self._publish_step(0)
+            return
+        if c.real_time_factor > 0:
+            if self._step < self.steps:
+                self._publish_step(self._step + 1)
+        elif now - self._last_publish > c.step_timeout_s:
+            # A message was lost (or the loop is slower than the timeout): say it again.
+            self.get_logger().warn(f'no applied control for step {self._step} after '
+                                   f'{c.step_timeout_s:g} s: publishing it again')
+            self._publish_step(self._step)
+
+    def _on_applied_control(self, msg: Float64MultiArray) -> None:
+        try:
+            sample = from_msg(contract.APPLIED_CONTROL, msg)
+        except ContractError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=5.0)
+            return
+        if self.config.real_time_factor == 0 and sample.step == self._step < self.steps:
+            self._publish_step(self._step + 1)
+
+    def _on_measurement(self, msg: Float64MultiArray) -> None:
+        try:
+            sample = from_msg(contract.MEASUREMENT, msg)
+        except ContractError:
+            return   # the controller and the recorder report bad measurements
+        if sample.step == self.steps == self._step and not self.finished:
+            self.get_logger().info(f'season complete: {self.steps} steps')
+            self.finished = True
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(WeatherReplayer, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
