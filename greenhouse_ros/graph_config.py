@@ -70,7 +70,8 @@ class PlantSimConfig:
     """plant_sim: the van Henten plant."""
 
     initial_state: list[float] = _param(
-        list(X0), 'x(0): dry weight [kg m-2], CO2 [kg m-3], temperature [°C], humidity [kg m-3]')
+        [float(v) for v in X0],
+        'x(0): dry weight [kg m-2], CO2 [kg m-3], temperature [°C], humidity [kg m-3]')
 
     def __post_init__(self) -> None:
         require(len(self.initial_state) == 4, 'initial_state', self.initial_state,

@@ -128,7 +128,7 @@ def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
     if len(data) != rows * width:
         raise ContractError(f'{topic.name}: {len(data)} values, layout says {rows * width}')
     table = np.asarray(data, dtype=float).reshape(rows, width)
-    step = table[0, 0]
+    step = float(table[0, 0])
     if not (math.isfinite(step) and step >= 0 and step == int(step)):
         raise ContractError(f'{topic.name}: step={step!r} is not a step number')
     expected_steps = step + np.arange(rows)

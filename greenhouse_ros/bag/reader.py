@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+import struct
 from typing import Any, Iterator
 
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError
@@ -113,11 +114,14 @@ class Bag:
 def _records(path: Path, allow_truncated: bool) -> Iterator[Any]:
     with path.open('rb') as stream:
         reader = StreamReader(stream, skip_magic=False)
+        started = False
         try:
-            yield from reader.records
-        except InvalidMagic:
-            raise BagFormatError(f'{path}: not an MCAP file') from None
-        except (EndOfFile, McapError, ValueError) as error:
+            for record in reader.records:
+                started = True
+                yield record
+        except (InvalidMagic, EndOfFile, McapError, ValueError, struct.error) as error:
+            if not started or isinstance(error, InvalidMagic):
+                raise BagFormatError(f'{path}: not an MCAP file') from None
             if not allow_truncated:
                 raise BagFormatError(
                     f'{path}: truncated or corrupt ({type(error).__name__}): the recording '

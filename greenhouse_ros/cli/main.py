@@ -6,12 +6,14 @@ import argparse
 import sys
 
 from greenhouse_ros import __version__
-from greenhouse_ros.cli import run, simulate
+from greenhouse_ros.cli import replay, run, score, simulate
 from greenhouse_ros.errors import GreenhouseError
 
 SUBCOMMANDS = {
     'simulate': (simulate, 'run a closed loop in-process (no ROS) and score it'),
     'run': (run, 'run the season through the ROS 2 graph (four processes) and score its bag'),
+    'score': (score, 'score recorded bags (MCAP) from the message contract alone'),
+    'replay': (replay, "publish a bag's topics on the live ROS 2 graph with its clock"),
 }
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Callable
+from typing import Callable, TypeVar
 
 # The PyPI ROS 2 wheels do not set AMENT_PREFIX_PATH; their share/ lives in this prefix.
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
@@ -17,6 +17,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  #
 from rclpy.node import Node  # noqa: E402
 
 from greenhouse_ros.errors import GreenhouseError  # noqa: E402
+
+T = TypeVar('T')
+N = TypeVar('N', bound=Node)
 
 
 def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -40,3 +43,14 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def run_with_node(factory: Callable[[], N], work: Callable[[N], T]) -> T:
+    """Init, build the node, run `work(node)` to completion, clean up (for one-shot tools)."""
+    rclpy.init()
+    node = factory()
+    try:
+        return work(node)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

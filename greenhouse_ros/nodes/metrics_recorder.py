@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import datetime
 from pathlib import Path
 import sys
-from typing import Callable
+from typing import Any, Callable
 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
@@ -22,7 +22,7 @@ from greenhouse_ros.bag.contract import Topic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import MetricsRecorderConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, to_msg
+from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.scores import score
@@ -32,11 +32,12 @@ _RECORDED = tuple(t for t in contract.TOPICS if t is not contract.METRICS)
 
 class MetricsRecorder(Node):
 
-    def __init__(self) -> None:
-        super().__init__('metrics_recorder')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('metrics_recorder', **node_options)
         self.config = c = declare_config(self, MetricsRecorderConfig)
         path = Path(c.bag_path or f'bags/run-{datetime.now():%Y%m%d-%H%M%S}.mcap')
         self.assembler = TrajectoryAssembler()
+        self.rejections = Rejections(self.get_logger())
         self._last_scored = -1
         self.writer = BagWriter(path, chunk_size=c.chunk_size_kib * 1024, metadata={
             'scenario': c.scenario, 'controller': c.controller, 'start': c.start,
@@ -67,7 +68,7 @@ class MetricsRecorder(Node):
             sample = from_msg(topic, msg)
         except ContractError as error:
             self.assembler.rejected += 1
-            self.get_logger().error(f'recorded but rejected: {error}', throttle_duration_sec=2.0)
+            self.rejections.report(topic.name, error)
             step = 0   # a message without a usable step is logged at the season start
         else:
             self.assembler.add(topic, sample)

@@ -8,7 +8,7 @@ holds its last output.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 from rclpy.node import Node
@@ -20,7 +20,7 @@ from greenhouse_ros.control import Measurement
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import NMPCControllerConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, to_msg
+from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_controller
@@ -30,14 +30,14 @@ _INPUTS = (contract.MEASUREMENT, contract.FORECAST, contract.APPLIED_CONTROL)
 
 class NMPCController(Node):
 
-    def __init__(self) -> None:
-        super().__init__('nmpc_controller')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('nmpc_controller', **node_options)
         self.config = c = declare_config(self, NMPCControllerConfig)
         self.controller = make_controller('rule' if c.model == 'rule' else 'mpc',
                                           horizon=c.horizon, max_wall_time_s=c.max_wall_time_s)
         self._inbox: dict[str, dict[int, np.ndarray]] = {t.name: {} for t in _INPUTS}
         self._decided: dict[int, tuple[Float64MultiArray, Float64MultiArray]] = {}
-        self.rejected = 0
+        self.rejections = Rejections(self.get_logger())
         self._control_pub = self.create_publisher(Float64MultiArray, contract.CONTROL.name,
                                                   _qos.STREAM)
         self._status_pub = self.create_publisher(
@@ -54,8 +54,7 @@ class NMPCController(Node):
         try:
             sample = from_msg(topic, msg)
         except ContractError as error:
-            self.rejected += 1
-            self.get_logger().error(f'dropped: {error}', throttle_duration_sec=2.0)
+            self.rejections.report(topic.name, error)
             return
         k = sample.step + 1 if topic is contract.APPLIED_CONTROL else sample.step
         if k in self._decided:      # asked again (a lost message): answer the same

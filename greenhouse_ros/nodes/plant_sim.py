@@ -8,6 +8,8 @@ mode) leaves the last one in force, and that is what is acknowledged.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
@@ -16,7 +18,7 @@ from greenhouse_ros.bag import contract
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import PlantSimConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, to_msg
+from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.plant import VanHentenPlant
@@ -24,8 +26,8 @@ from greenhouse_ros.plant import VanHentenPlant
 
 class PlantSim(Node):
 
-    def __init__(self) -> None:
-        super().__init__('plant_sim')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('plant_sim', **node_options)
         self.config = declare_config(self, PlantSimConfig)
         self.plant = VanHentenPlant()
         self._x = np.array(self.config.initial_state, dtype=float)
@@ -33,7 +35,7 @@ class PlantSim(Node):
         self._d = np.zeros(4)                 # d(step), set by the first weather message
         self._u = np.zeros(3)                 # control in force
         self._applied_step = -1               # last step whose control was acknowledged
-        self.rejected = 0
+        self.rejections = Rejections(self.get_logger())
         self._measurement_pub = self.create_publisher(
             Float64MultiArray, contract.MEASUREMENT.name, _qos.STREAM)
         self._state_pub = self.create_publisher(Float64MultiArray, contract.STATE.name,
@@ -46,15 +48,11 @@ class PlantSim(Node):
                                  _qos.STREAM)
         self.get_logger().info(f'van Henten plant from x0={self._x.tolist()}')
 
-    def _reject(self, error: ContractError) -> None:
-        self.rejected += 1
-        self.get_logger().error(f'dropped: {error}', throttle_duration_sec=2.0)
-
     def _on_weather(self, msg: Float64MultiArray) -> None:
         try:
             sample = from_msg(contract.WEATHER, msg)
         except ContractError as error:
-            return self._reject(error)
+            return self.rejections.report(contract.WEATHER.name, error)
         k = sample.step
         if k == self._step:          # the replayer said it again: so do we
             self._publish(k)
@@ -85,7 +83,7 @@ class PlantSim(Node):
         try:
             sample = from_msg(contract.CONTROL, msg)
         except ContractError as error:
-            return self._reject(error)
+            return self.rejections.report(contract.CONTROL.name, error)
         if sample.step != self._step or self._applied_step == self._step:
             self.get_logger().warn(f'{contract.CONTROL.name}: control for step {sample.step} '
                                    f'at step {self._step}: dropped', throttle_duration_sec=2.0)

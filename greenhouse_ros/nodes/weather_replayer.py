@@ -7,6 +7,7 @@ over step k. Real time: a wall timer starts a step every 900 s / real_time_facto
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
@@ -17,7 +18,7 @@ from greenhouse_ros.bag import contract
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import parse_start, WeatherReplayerConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, to_msg
+from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_weather, scenario_name
@@ -30,13 +31,14 @@ _GRAPH = ((contract.WEATHER.name, 0, 2), (contract.FORECAST.name, 0, 2),
 
 class WeatherReplayer(Node):
 
-    def __init__(self) -> None:
-        super().__init__('weather_replayer')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('weather_replayer', **node_options)
         self.config = c = declare_config(self, WeatherReplayerConfig)
         self.weather = make_weather(c.weather, start=parse_start(c.start), days=c.days,
                                     seed=c.seed)
         self.steps = len(self.weather)
         self.finished = False
+        self.rejections = Rejections(self.get_logger())
         self._step = -1
         self._last_publish = 0.0
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, _qos.STREAM)
@@ -49,23 +51,23 @@ class WeatherReplayer(Node):
         self.create_subscription(Float64MultiArray, contract.MEASUREMENT.name,
                                  self._on_measurement, _qos.STREAM)
         self._started_at = time.monotonic()
-        period = 0.1 if c.real_time_factor == 0 else 900.0 / c.real_time_factor
-        self._timer = self.create_timer(min(period, 0.1) if c.real_time_factor == 0 else period,
-                                        self._on_timer)
+        # Lock-step polls for start-up and lost messages; real time starts a step per tick.
+        period = 0.1 if c.real_time_factor == 0 else self.weather.step_s / c.real_time_factor
+        self._timer = self.create_timer(period, self._on_timer)
         mode = 'lock-step' if c.real_time_factor == 0 else f'real time x{c.real_time_factor:g}'
         self.get_logger().info(f'{scenario_name(self.weather)}: {self.steps} steps of 900 s, '
                                f'{mode}, forecast {c.horizon} steps')
 
     # ---- stepping ----
     def _publish_step(self, k: int) -> None:
-        self._step = k
+        again, self._step = k == self._step, k
         self._last_publish = time.monotonic()
         stamp = Time(sec=int(k * self.weather.step_s), nanosec=0)
         self._clock_pub.publish(Clock(clock=stamp))
         self._weather_pub.publish(to_msg(contract.WEATHER, k, self.weather.forecast(k, 1)[0]))
         self._forecast_pub.publish(to_msg(contract.FORECAST, k,
                                           self.weather.forecast(k, self.config.horizon)))
-        if k % 96 == 0 or k == self.steps:
+        if not again and (k % 96 == 0 or k == self.steps):
             self.get_logger().info(f'day {k / 96:g} of {self.steps / 96:g}')
         else:
             self.get_logger().debug(f'step {k}')
@@ -98,7 +100,7 @@ class WeatherReplayer(Node):
         try:
             sample = from_msg(contract.APPLIED_CONTROL, msg)
         except ContractError as error:
-            self.get_logger().error(str(error), throttle_duration_sec=5.0)
+            self.rejections.report(contract.APPLIED_CONTROL.name, error)
             return
         if self.config.real_time_factor == 0 and sample.step == self._step < self.steps:
             self._publish_step(self._step + 1)

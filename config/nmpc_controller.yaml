@@ -1,0 +1,10 @@
+# nmpc_controller: the MPC (or the rule-based baseline) behind the control topic.
+# Use: nmpc_controller --ros-args --params-file config/nmpc_controller.yaml
+nmpc_controller:
+  ros__parameters:
+    # prediction model: 'van_henten' (the MPC baseline) or 'rule' (the thermostat, no prediction)
+    model: 'van_henten'
+    # prediction horizon [steps of 900 s]
+    horizon: 24
+    # time budget per solve [s]
+    max_wall_time_s: 2.0

@@ -1,0 +1,6 @@
+# plant_sim: the van Henten plant.
+# Use: plant_sim --ros-args --params-file config/plant_sim.yaml
+plant_sim:
+  ros__parameters:
+    # x(0): dry weight [kg m-2], CO2 [kg m-3], temperature [°C], humidity [kg m-3]
+    initial_state: [0.0035, 0.001, 15.0, 0.008]

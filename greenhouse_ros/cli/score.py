@@ -1,0 +1,50 @@
+"""`greenhouse-ros score BAG [BAG ...]`: the paper's table from bags alone (SPEC §6, §7)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+
+from greenhouse_ros.bag import read_bag
+from greenhouse_ros.scores import markdown_table, score, write_figures
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='MCAP files of runs')
+    parser.add_argument('--json', type=Path, default=None,
+                        help='write the scores of every bag to this JSON file (a list)')
+    parser.add_argument('--plot', type=Path, default=None,
+                        help="write each bag's figures to DIR/<bag name>/")
+    parser.add_argument('--allow-truncated', action='store_true',
+                        help='score what a cut-off (unfinalised) bag holds instead of failing')
+
+
+def main(args: argparse.Namespace) -> int:
+    rows, names, records = [], [], []
+    folders: set[str] = set()
+    for path in args.bags:
+        bag = read_bag(path, allow_truncated=args.allow_truncated)
+        scores = score(bag.trajectory)
+        name = bag.metadata.get('controller') or path.stem
+        rows.append(scores)
+        names.append(f'{name} ({path.name})')
+        rejected = bag.trajectory.meta.get('rejected_messages', 0)
+        records.append({'bag': str(path), **{k: (None if isinstance(v, float) and math.isnan(v)
+                                                 else v) for k, v in scores.as_dict().items()},
+                        'rejected_messages': rejected, 'truncated': bag.truncated})
+        note = ' (truncated)' if bag.truncated else ''
+        print(f'{path}: {bag.trajectory.steps} steps{note}, {rejected} rejected messages',
+              file=sys.stderr)
+        if args.plot is not None:
+            name = path.stem if path.stem not in folders else f'{path.parent.name}-{path.stem}'
+            folders.add(name)
+            folder = args.plot / name
+            folder.mkdir(parents=True, exist_ok=True)
+            write_figures(bag.trajectory, folder)
+    print(markdown_table(rows, label='Run', names=names))
+    if args.json is not None:
+        args.json.write_text(json.dumps(records, indent=2) + '\n')
+    return 0

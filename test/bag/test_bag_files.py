@@ -1,0 +1,130 @@
+"""Bags on disk: a foreign writer of the same contract, cut-off files, foreign files."""
+
+from datetime import datetime
+
+from mcap.writer import Writer as RawWriter
+from mcap_ros2.writer import Writer as Ros2Writer
+import numpy as np
+import pytest
+
+from greenhouse_ros.bag import BagFormatError, contract, read_bag
+from greenhouse_ros.bag.schema import message_definition
+from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import RuleBasedController
+from greenhouse_ros.scores import score
+from greenhouse_ros.weather import synthetic_weather
+
+STEP_NS = 900 * 10 ** 9
+
+
+@pytest.fixture(scope='module')
+def known_run():
+    weather = synthetic_weather(start=datetime(2014, 4, 1), days=0.5)
+    return run_closed_loop(RuleBasedController(), weather, scenario='hand', forecast_steps=6)
+
+
+def message(topic, step, values):
+    dims, data = contract.encode(topic, step, values)
+    return {'layout': {'dim': [{'label': label, 'size': size, 'stride': stride}
+                               for label, size, stride in dims], 'data_offset': 0},
+            'data': data}
+
+
+def write_foreign_bag(path, trajectory, *, extra=()):
+    """The run written by another program (mcap_ros2's writer) that follows the contract."""
+    with path.open('wb') as f:
+        writer = Ros2Writer(f)
+        schema = writer.register_msgdef(contract.FLOAT64_MULTI_ARRAY,
+                                        message_definition(contract.FLOAT64_MULTI_ARRAY))
+        writer._writer.add_metadata('greenhouse_ros', {'controller': 'foreign',
+                                                       'scenario': 'hand'})
+        for k in range(len(trajectory)):
+            rows = [(contract.WEATHER, trajectory.d[k]), (contract.MEASUREMENT, trajectory.y[k]),
+                    (contract.STATE, trajectory.x[k])]
+            if k < trajectory.steps:
+                rows += [(contract.APPLIED_CONTROL, trajectory.u[k]),
+                         (contract.CONTROLLER_STATUS, [trajectory.solve_time_s[k], 0, 1, 0])]
+            for topic, values in rows:
+                writer.write_message(topic.name, schema, message(topic, k, values),
+                                     log_time=k * STEP_NS)
+        for topic_name, msg in extra:
+            writer.write_message(topic_name, schema, msg, log_time=0)
+        writer.finish()
+
+
+def test_a_foreign_writer_with_the_same_contract_scores_the_same(tmp_path, known_run):
+    path = tmp_path / 'foreign.mcap'
+    write_foreign_bag(path, known_run)
+    bag = read_bag(path)
+    for name in ('d', 'x', 'y'):
+        np.testing.assert_array_equal(getattr(bag.trajectory, name), getattr(known_run, name))
+    np.testing.assert_array_equal(bag.trajectory.u[:-1], known_run.u[:-1])
+    assert bag.metadata['controller'] == 'foreign' and not bag.truncated
+    ours, theirs = score(known_run).as_dict(), score(bag.trajectory).as_dict()
+    for key in ('temp_violation_pct', 'hum_violation_pct', 'epi_hfl_m2', 'dry_matter_g_m2',
+                'heating_kwh_m2', 'co2_kg_m2', 'steps'):
+        assert theirs[key] == ours[key], key
+
+
+def test_messages_that_break_the_contract_are_counted_and_skipped(tmp_path, known_run):
+    path = tmp_path / 'dirty.mcap'
+    bad = message(contract.MEASUREMENT, 1, [1.0, 2.0, 3.0, 4.0])
+    bad['data'][2] = float('nan')
+    wrong_labels = message(contract.APPLIED_CONTROL, 2, [9.0, 9.0, 9.0])
+    wrong_labels['layout']['dim'][1]['label'] = 'step,a,b,c'
+    write_foreign_bag(path, known_run, extra=[(contract.MEASUREMENT.name, bad),
+                                              (contract.APPLIED_CONTROL.name, wrong_labels)])
+    bag = read_bag(path)
+    assert bag.trajectory.meta['rejected_messages'] == 2
+    np.testing.assert_array_equal(bag.trajectory.y, known_run.y)
+
+
+def test_a_cut_off_bag_is_a_clear_error_unless_asked_to_recover(tmp_path, known_run):
+    path = tmp_path / 'cut.mcap'
+    with path.open('wb') as f:   # small chunks, as the recorder writes them
+        writer = Ros2Writer(f, chunk_size=2048)
+        schema = writer.register_msgdef(contract.FLOAT64_MULTI_ARRAY,
+                                        message_definition(contract.FLOAT64_MULTI_ARRAY))
+        for k in range(known_run.steps):
+            for topic, values in [(contract.WEATHER, known_run.d[k]),
+                                  (contract.MEASUREMENT, known_run.y[k]),
+                                  (contract.APPLIED_CONTROL, known_run.u[k])]:
+                writer.write_message(topic.name, schema, message(topic, k, values),
+                                     log_time=k * STEP_NS)
+        writer.finish()
+    data = path.read_bytes()
+    path.write_bytes(data[:len(data) // 2])
+    with pytest.raises(BagFormatError, match='truncated or corrupt.*--allow-truncated'):
+        read_bag(path)
+    bag = read_bag(path, allow_truncated=True)
+    assert bag.truncated and 0 < bag.trajectory.steps < known_run.steps
+    rows = len(bag.trajectory)
+    np.testing.assert_array_equal(bag.trajectory.y, known_run.y[:rows])
+
+
+def test_foreign_files_get_a_clear_error(tmp_path):
+    text = tmp_path / 'notes.mcap'
+    text.write_text('hello')
+    with pytest.raises(BagFormatError, match='not an MCAP file'):
+        read_bag(text)
+    other = tmp_path / 'other.mcap'
+    with other.open('wb') as f:
+        writer = RawWriter(f)
+        writer.start(profile='ros2')
+        schema = writer.register_schema('std_msgs/msg/String', 'ros2msg', b'string data')
+        channel = writer.register_channel('/chatter', 'cdr', schema)
+        writer.add_message(channel, 0, b'\x00\x01\x00\x00\x03\x00\x00\x00hi\x00', 0)
+        writer.finish()
+    with pytest.raises(BagFormatError, match=r'holds none of the greenhouse topics \(/chatter\)'):
+        read_bag(other)
+    with pytest.raises(FileNotFoundError, match='bag not found'):
+        read_bag(tmp_path / 'missing.mcap')
+
+
+def test_schema_text_is_the_full_concatenated_definition():
+    text = message_definition(contract.FLOAT64_MULTI_ARRAY)
+    assert 'float64[]' in text and 'MultiArrayLayout' in text
+    sections = text.split('=' * 80 + '\n')
+    assert [s.splitlines()[0] for s in sections[1:]] == [
+        'MSG: std_msgs/msg/MultiArrayLayout', 'MSG: std_msgs/msg/MultiArrayDimension']
+    assert 'MSG: builtin_interfaces/msg/Time' in message_definition(contract.CLOCK_TYPE)

@@ -1,0 +1,67 @@
+"""The message contract: round trips, and every way a message can break it."""
+
+import numpy as np
+import pytest
+
+from greenhouse_ros.bag import contract
+from greenhouse_ros.errors import ContractError
+
+
+def test_vector_round_trip_and_layout():
+    dims, data = contract.encode(contract.MEASUREMENT, 7, [3.5, 500.0, 15.0, 80.0])
+    assert dims == [('sample', 1, 5), ('step,y_dw,y_co2,y_temp,y_rh', 5, 5)]
+    assert data == [7.0, 3.5, 500.0, 15.0, 80.0]
+    sample = contract.decode(contract.MEASUREMENT, dims, data)
+    assert sample.step == 7
+    np.testing.assert_array_equal(sample.values, [3.5, 500.0, 15.0, 80.0])
+
+
+def test_forecast_rows_carry_their_own_steps():
+    table = np.arange(12.0).reshape(3, 4) + 1
+    dims, data = contract.encode(contract.FORECAST, 10, table)
+    assert dims == [('step_ahead', 3, 15), ('step,d_rad,d_co2,d_temp,d_hum', 5, 5)]
+    assert data[0::5] == [10.0, 11.0, 12.0]
+    sample = contract.decode(contract.FORECAST, dims, data)
+    assert sample.step == 10
+    np.testing.assert_array_equal(sample.values, table)
+
+
+def test_topic_names_are_the_public_interface():
+    assert [t.name for t in contract.TOPICS] == [
+        '/greenhouse/weather', '/greenhouse/weather_forecast', '/greenhouse/measurement',
+        '/greenhouse/state', '/greenhouse/control', '/greenhouse/applied_control',
+        '/greenhouse/controller_status', '/greenhouse/metrics']
+
+
+GOOD_DIMS = [('sample', 1, 4), ('step,u_co2,u_vent,u_heat', 4, 4)]
+
+
+@pytest.mark.parametrize('dims, data, offset, message', [
+    (GOOD_DIMS[:1], [0, 1, 2, 3], 0, 'layout has 1 dimensions, expected 2'),
+    ([GOOD_DIMS[0], ('step,u_vent,u_co2,u_heat', 4, 4)], [0, 1, 2, 3], 0, 'field labels'),
+    (GOOD_DIMS, [0, 1, 2], 0, '3 values, layout says 4'),
+    (GOOD_DIMS, [0, 1, 2, 3], 1, 'offset 1 does not describe'),
+    ([('sample', 2, 8), GOOD_DIMS[1]], [0, 1, 2, 3, 1, 1, 2, 3], 0, '2 rows, expected 1'),
+    (GOOD_DIMS, [0, 1, float('nan'), 3], 0, r'step 0: u_vent=nan is not finite'),
+    (GOOD_DIMS, [0, 1, 2, float('inf')], 0, r'u_heat=inf is not finite'),
+    (GOOD_DIMS, [2.5, 1, 2, 3], 0, 'step=2.5 is not a step number'),
+    (GOOD_DIMS, [-1, 1, 2, 3], 0, 'step=-1.0 is not a step number'),
+])
+def test_broken_messages_name_topic_field_and_value(dims, data, offset, message):
+    with pytest.raises(ContractError, match=message) as error:
+        contract.decode(contract.CONTROL, dims, data, offset)
+    assert '/greenhouse/control' in str(error.value)
+
+
+def test_forecast_rows_must_be_consecutive():
+    dims, data = contract.encode(contract.FORECAST, 3, np.ones((2, 4)) * 1e-3)
+    data[5] = 9.0
+    with pytest.raises(ContractError, match=r'row steps \[3.0, 9.0\] are not consecutive'):
+        contract.decode(contract.FORECAST, dims, data)
+
+
+def test_encode_refuses_what_decode_would_refuse():
+    with pytest.raises(ContractError, match=r'u_co2=nan'):
+        contract.encode(contract.CONTROL, 0, [np.nan, 0, 0])
+    with pytest.raises(ContractError, match='expected 3 fields'):
+        contract.encode(contract.CONTROL, 0, [0, 0])

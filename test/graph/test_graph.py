@@ -1,0 +1,194 @@
+"""The graph end to end: separate processes over DDS, bags, equality with the in-process loop."""
+
+from datetime import datetime
+import json
+import signal
+import subprocess
+import time
+
+from graph_helpers import executable
+import numpy as np
+import pytest
+
+from greenhouse_ros.bag import read_bag
+from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
+from greenhouse_ros.wiring import make_controller, make_weather
+
+pytestmark = pytest.mark.ros
+
+
+def simulate(controller: str, days: float, horizon: int = 24) -> Trajectory:
+    weather = make_weather('synthetic', days=days)
+    return run_closed_loop(make_controller(controller, horizon=horizon), weather,
+                           forecast_steps=horizon)
+
+
+def assert_same_trajectory(graph_run: Trajectory, reference: Trajectory, rows=None):
+    rows = rows or len(reference)
+    assert len(graph_run) >= rows
+    for name in ('d', 'x', 'y'):
+        worst = np.abs(getattr(graph_run, name)[:rows] - getattr(reference, name)[:rows]).max()
+        assert worst < 1e-9, f'{name} differs by {worst:.3e}'
+    worst_u = np.abs(graph_run.u[:rows - 1] - reference.u[:rows - 1]).max()
+    assert worst_u < 1e-9, f'u differs by {worst_u:.3e}'
+
+
+def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path):
+    out = tmp_path / 'run'
+    result = subprocess.run([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
+                             '--days', '1', '--horizon', '12', '--out', str(out),
+                             '--timeout-s', '240'],
+                            env=ros_env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr + '\n'.join(
+        p.read_text() for p in (out / 'logs').glob('*.log'))
+    assert '| mpc12 |' in result.stdout
+    assert {'run.mcap', 'trajectory.csv', 'scores.json', 'states.png'} <= {
+        p.name for p in out.iterdir()}
+    bag = read_bag(out / 'run.mcap')
+    # One message per step on the stepping topics: 96 steps, 97 measured rows.
+    for topic in ('/greenhouse/measurement', '/greenhouse/weather', '/clock'):
+        assert bag.counts[topic] == 97, (topic, bag.counts)
+    for topic in ('/greenhouse/control', '/greenhouse/applied_control'):
+        assert bag.counts[topic] in (96, 97), (topic, bag.counts)   # + the final-row answer
+    assert_same_trajectory(bag.trajectory, simulate('mpc', 1, horizon=12))
+    scores = json.loads((out / 'scores.json').read_text())
+    assert scores['steps'] == 96 and scores['controller'] == 'mpc12'
+    csv = Trajectory.read_csv(out / 'trajectory.csv')
+    np.testing.assert_array_equal(csv.y, bag.trajectory.y)
+
+
+INJECTOR = """
+import math, sys, time
+import rclpy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+rclpy.init()
+node = rclpy.create_node('injector')
+topics = ['/greenhouse/weather', '/greenhouse/weather_forecast', '/greenhouse/measurement',
+          '/greenhouse/control', '/greenhouse/applied_control']
+pubs = [node.create_publisher(Float64MultiArray, t, 100) for t in topics]
+def bad(kind):
+    m = Float64MultiArray()
+    if kind == 0:    # wrong length for the layout
+        m.layout.dim = [MultiArrayDimension(label='sample', size=1, stride=5),
+                        MultiArrayDimension(label='step,a,b,c,d', size=5, stride=5)]
+        m.data = [1.0, 2.0]
+    elif kind == 1:  # no layout at all
+        m.data = [0.0, 1.0, 2.0, 3.0]
+    else:            # right layout, a non-finite value
+        m.layout.dim = [MultiArrayDimension(label='sample', size=1, stride=4),
+                        MultiArrayDimension(label='step,u_co2,u_vent,u_heat', size=4, stride=4)]
+        m.data = [3.0, 0.1, math.nan, 10.0]
+    return m
+sent, t_end = 0, time.monotonic() + float(sys.argv[1])
+while time.monotonic() < t_end:
+    for pub in pubs:
+        pub.publish(bad(sent % 3)); sent += 1
+    time.sleep(0.01)
+print(sent)
+"""
+
+
+def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(graph, tmp_path):
+    bag_path = tmp_path / 'dirty.mcap'
+    injector = subprocess.Popen([executable('python'), '-c', INJECTOR, '20'], env=graph.env,
+                                stdout=subprocess.PIPE, text=True)
+    graph.start('metrics_recorder', f'bag_path:={bag_path}')
+    graph.start('plant_sim')
+    graph.start('nmpc_controller', 'model:=rule')
+    time.sleep(3.0)   # let the bad messages flow before and during the season
+    graph.start('weather_replayer', 'days:=10.0')
+    assert graph.wait('weather_replayer', timeout=120) == 0, graph.log('weather_replayer')
+    sent = int(injector.communicate(timeout=60)[0])
+    graph.stop()
+    assert sent > 500
+    bag = read_bag(bag_path)
+    assert bag.trajectory.steps == 960, bag.counts
+    assert bag.trajectory.meta['rejected_messages'] > 100
+    assert_same_trajectory(bag.trajectory, simulate('rule', 10))
+    plant_log, controller_log = graph.log('plant_sim'), graph.log('nmpc_controller')
+    assert 'dropped: /greenhouse/control: step 3: u_vent=nan is not finite' in plant_log
+    assert 'dropped: /greenhouse/weather: layout has 0 dimensions' in plant_log
+    assert 'messages on /greenhouse/control so far' in plant_log   # floods are summarised
+    for topic in ('measurement', 'weather_forecast', 'applied_control'):
+        assert f'dropped: /greenhouse/{topic}: ' in controller_log, topic
+    assert 'dropped: /greenhouse/applied_control: ' in graph.log('weather_replayer')
+
+
+def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_path):
+    out = tmp_path / 'cut'
+    run = subprocess.Popen([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
+                            '--days', '5', '--horizon', '8', '--out', str(out)],
+                           env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    log = out / 'logs' / 'weather_replayer.log'
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and 'day 1 of 5' not in (
+            log.read_text() if log.exists() else ''):
+        time.sleep(0.2)
+    time.sleep(1.0)
+    run.send_signal(signal.SIGINT)
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 130, stderr
+    bag = read_bag(out / 'run.mcap')
+    assert not bag.truncated
+    assert 96 < bag.trajectory.steps < 480
+    assert_same_trajectory(bag.trajectory, simulate('mpc', 5, horizon=8),
+                           rows=len(bag.trajectory))
+    score = subprocess.run([executable('greenhouse-ros'), 'score', str(out / 'run.mcap')],
+                           capture_output=True, text=True, timeout=60)
+    assert score.returncode == 0 and f'{bag.trajectory.steps} steps' in score.stderr
+
+
+def test_real_time_mode_keeps_the_last_control_when_the_controller_is_late(graph, tmp_path):
+    bag_path = tmp_path / 'late.mcap'
+    graph.start('metrics_recorder', f'bag_path:={bag_path}')
+    graph.start('plant_sim')
+    graph.start('nmpc_controller', 'horizon:=24')
+    # 900 s in 3 ms of wall time: far less than an MPC solve, so deadlines are missed.
+    graph.start('weather_replayer', 'days:=0.5', 'real_time_factor:=300000.0')
+    assert graph.wait('weather_replayer', timeout=120) == 0, graph.log('weather_replayer')
+    time.sleep(1.0)
+    graph.stop()
+    assert 'no control for step' in graph.log('plant_sim')
+    trajectory = read_bag(bag_path).trajectory
+    assert trajectory.steps == 48 and np.isfinite(trajectory.u[:-1]).all()
+    held = [k for k in range(1, 48) if np.array_equal(trajectory.u[k], trajectory.u[k - 1])]
+    assert held, 'a late controller must leave the previous control in force'
+
+
+def test_replay_feeds_a_live_recorder_the_same_run(graph, tmp_path):
+    original = tmp_path / 'original.mcap'
+    graph.start('metrics_recorder', f'bag_path:={original}', 'controller:=rule')
+    graph.start('plant_sim')
+    graph.start('nmpc_controller', 'model:=rule')
+    graph.start('weather_replayer', 'days:=0.5')
+    assert graph.wait('weather_replayer', timeout=120) == 0
+    graph.stop()
+    copy = tmp_path / 'replayed.mcap'
+    graph.start('recorder2', f'bag_path:={copy}', executable_name='metrics_recorder')
+    replay = subprocess.run([executable('greenhouse-ros'), 'replay', str(original),
+                             '--skip-metrics', '--wait-s', '3'], env=graph.env,
+                            capture_output=True, text=True, timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    time.sleep(1.0)
+    graph.stop()
+    a, b = read_bag(original), read_bag(copy)
+    assert_same_trajectory(b.trajectory, a.trajectory)
+    assert b.counts['/greenhouse/metrics'] > 0   # the live recorder scored the replay
+
+
+@pytest.mark.parametrize('node, param, message', [
+    ('weather_replayer', 'days:=-3.0', 'days=-3.0: must be in'),
+    ('weather_replayer', 'weather:=/nonexistent.csv', 'weather file not found'),
+    ('nmpc_controller', 'model:=transformer', "model='transformer'"),
+    ('weather_replayer', 'start:=2014-13-01', "start='2014-13-01': expected YYYY-MM-DD"),
+])
+def test_nodes_refuse_bad_parameters_at_start(ros_env, node, param, message):
+    result = subprocess.run([executable(node), '--ros-args', '-p', param], env=ros_env,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert message in result.stdout + result.stderr
+
+
+def test_the_embedded_synthetic_start_is_the_benchmark_season():
+    assert make_weather('synthetic', days=1).start == datetime(2014, 2, 9)
