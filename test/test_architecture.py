@@ -11,7 +11,8 @@ PIPELINE = ['errors', 'plant', 'weather', 'control', 'closed_loop', 'learning', 
 
 def test_core_does_not_import_rclpy():
     probe = ('import sys, greenhouse_ros.closed_loop, greenhouse_ros.scores, '
-             'greenhouse_ros.wiring, greenhouse_ros.cli.main; print("rclpy" in sys.modules)')
+             'greenhouse_ros.bag, greenhouse_ros.graph_config, greenhouse_ros.wiring, '
+             'greenhouse_ros.cli.main; print("rclpy" in sys.modules)')
     assert subprocess.check_output([sys.executable, '-c', probe], text=True).strip() == 'False'
 
 

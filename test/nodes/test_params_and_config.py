@@ -1,0 +1,75 @@
+"""Node parameters: declared from the config dataclasses, and config/*.yaml matches them."""
+
+from dataclasses import asdict, fields
+from pathlib import Path
+
+import pytest
+import yaml
+
+from greenhouse_ros import graph_config
+from greenhouse_ros.cli.run import _ros_args
+from greenhouse_ros.errors import ConfigError
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+NODES = {'weather_replayer': graph_config.WeatherReplayerConfig,
+         'plant_sim': graph_config.PlantSimConfig,
+         'nmpc_controller': graph_config.NMPCControllerConfig,
+         'metrics_recorder': graph_config.MetricsRecorderConfig}
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_config_yaml_lists_every_parameter_with_its_default(node):
+    data = yaml.safe_load((CONFIG / f'{node}.yaml').read_text())
+    assert data[node]['ros__parameters'] == asdict(NODES[node]())
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_every_parameter_is_described(node):
+    for f in fields(NODES[node]):
+        assert f.metadata.get('description'), f'{node}.{f.name} has no description'
+
+
+@pytest.mark.parametrize('make, message', [
+    (lambda: graph_config.WeatherReplayerConfig(horizon=0), 'horizon=0'),
+    (lambda: graph_config.WeatherReplayerConfig(start='9 Feb'), "start='9 Feb'"),
+    (lambda: graph_config.NMPCControllerConfig(model='gru'), "model='gru'"),
+    (lambda: graph_config.PlantSimConfig(initial_state=[1.0]), r'initial_state=\[1.0\]'),
+    (lambda: graph_config.MetricsRecorderConfig(metrics_period_steps=0),
+     'metrics_period_steps=0'),
+])
+def test_bad_configuration_names_the_field(make, message):
+    with pytest.raises(ConfigError, match=message):
+        make()
+
+
+def test_ros_args_quote_strings_so_yaml_keeps_them_strings():
+    args = _ros_args({'start': '2014-02-09', 'days': 7.0, 'use_sim_time': True, 'name': "it's"})
+    assert args == ['--ros-args', '-p', "start:='2014-02-09'", '-p', 'days:=7.0',
+                    '-p', 'use_sim_time:=true', '-p', "name:='it''s'"]
+
+
+@pytest.mark.ros
+def test_declare_config_accepts_an_integer_for_a_float_and_validates():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from greenhouse_ros.nodes._params import declare_config
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('probe', context=context, parameter_overrides=[
+            Parameter('days', value=7), Parameter('horizon', value=12)])
+        config = declare_config(node, graph_config.WeatherReplayerConfig)
+        assert config.days == 7.0 and isinstance(config.days, float) and config.horizon == 12
+        descriptor = node.describe_parameter('horizon')
+        assert descriptor.read_only and descriptor.integer_range[0].to_value == 96
+        assert 'steps of 900 s' in descriptor.description
+        node.destroy_node()
+        bad = rclpy.create_node('probe2', context=context, parameter_overrides=[
+            Parameter('days', value=-1.0)])
+        with pytest.raises(ConfigError, match='days=-1.0'):
+            declare_config(bad, graph_config.WeatherReplayerConfig)
+        bad.destroy_node()
+    finally:
+        context.try_shutdown()
