@@ -65,8 +65,9 @@ class WeatherReplayer(Node):
         stamp = Time(sec=int(k * self.weather.step_s), nanosec=0)
         self._clock_pub.publish(Clock(clock=stamp))
         self._weather_pub.publish(to_msg(contract.WEATHER, k, self.weather.forecast(k, 1)[0]))
-        self._forecast_pub.publish(to_msg(contract.FORECAST, k,
-                                          self.weather.forecast(k, self.config.horizon)))
+        if k < self.steps:   # the final step is measured, not controlled: no forecast for it
+            self._forecast_pub.publish(to_msg(contract.FORECAST, k,
+                                              self.weather.forecast(k, self.config.horizon)))
         if not again and (k % 96 == 0 or k == self.steps):
             self.get_logger().info(f'day {k / 96:g} of {self.steps / 96:g}')
         else:

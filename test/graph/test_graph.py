@@ -33,26 +33,29 @@ def assert_same_trajectory(graph_run: Trajectory, reference: Trajectory, rows=No
     assert worst_u < 1e-9, f'u differs by {worst_u:.3e}'
 
 
-def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path):
+@pytest.mark.parametrize('days', [1, pytest.param(7, marks=pytest.mark.slow)])
+def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
     out = tmp_path / 'run'
     result = subprocess.run([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
-                             '--days', '1', '--horizon', '12', '--out', str(out),
-                             '--timeout-s', '240'],
-                            env=ros_env, capture_output=True, text=True, timeout=300)
+                             '--days', str(days), '--horizon', '12', '--out', str(out),
+                             '--timeout-s', '400'],
+                            env=ros_env, capture_output=True, text=True, timeout=500)
     assert result.returncode == 0, result.stderr + '\n'.join(
         p.read_text() for p in (out / 'logs').glob('*.log'))
     assert '| mpc12 |' in result.stdout
     assert {'run.mcap', 'trajectory.csv', 'scores.json', 'states.png'} <= {
         p.name for p in out.iterdir()}
     bag = read_bag(out / 'run.mcap')
-    # One message per step on the stepping topics: 96 steps, 97 measured rows.
+    # One message per step: N control steps, and N + 1 measured rows (the last one final).
+    steps = 96 * days
     for topic in ('/greenhouse/measurement', '/greenhouse/weather', '/clock'):
-        assert bag.counts[topic] == 97, (topic, bag.counts)
-    for topic in ('/greenhouse/control', '/greenhouse/applied_control'):
-        assert bag.counts[topic] in (96, 97), (topic, bag.counts)   # + the final-row answer
-    assert_same_trajectory(bag.trajectory, simulate('mpc', 1, horizon=12))
+        assert bag.counts[topic] == steps + 1, (topic, bag.counts)
+    for topic in ('/greenhouse/control', '/greenhouse/applied_control',
+                  '/greenhouse/weather_forecast', '/greenhouse/controller_status'):
+        assert bag.counts[topic] == steps, (topic, bag.counts)
+    assert_same_trajectory(bag.trajectory, simulate('mpc', days, horizon=12))
     scores = json.loads((out / 'scores.json').read_text())
-    assert scores['steps'] == 96 and scores['controller'] == 'mpc12'
+    assert scores['steps'] == steps and scores['controller'] == 'mpc12'
     csv = Trajectory.read_csv(out / 'trajectory.csv')
     np.testing.assert_array_equal(csv.y, bag.trajectory.y)
 
