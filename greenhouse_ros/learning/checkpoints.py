@@ -1,0 +1,126 @@
+"""Checkpoints: a state_dict (<name>.pt, loaded with weights_only=True) beside a small JSON
+(<name>.json) of architecture, feature order, scaling, data and metrics.
+
+`load_state_dict_file` also takes state_dicts in the public layout of SPEC §4 (keys
+`gru.*`/`lstm.*`, `fc1`, `fc2`; features u, y, d), inferring the architecture from the keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+from pathlib import Path
+import re
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+import torch
+
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.learning.dataset import FEATURES, TARGETS
+from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
+from greenhouse_ros.learning.scaling import MinMaxScaler
+
+FORMAT = 'greenhouse_ros.predictor/1'
+
+
+@dataclass
+class Predictor:
+    """A trained network with its scalers: physical windows in, physical y(t+1) out."""
+
+    model: RecurrentPredictor
+    feature_scaler: MinMaxScaler
+    target_scaler: MinMaxScaler
+    features: tuple[str, ...] = FEATURES
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def architecture(self) -> Architecture:
+        return self.model.architecture
+
+    def predict(self, windows: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(batch, window, 11) physical features -> (batch, 4) physical y(t+1)."""
+        self.model.eval()
+        with torch.no_grad():
+            x = torch.as_tensor(self.feature_scaler.transform(windows), dtype=torch.float32)
+            z = self.model(x).double().numpy()
+        return self.target_scaler.inverse(z)
+
+
+def save_checkpoint(predictor: Predictor, path: str | Path) -> tuple[Path, Path]:
+    """Write <path>.pt and <path>.json; returns both paths."""
+    base = Path(path).with_suffix('')
+    base.parent.mkdir(parents=True, exist_ok=True)
+    weights, meta = base.with_suffix('.pt'), base.with_suffix('.json')
+    torch.save(predictor.model.state_dict(), weights)
+    meta.write_text(json.dumps({
+        'format': FORMAT, 'architecture': predictor.architecture.as_dict(),
+        'features': list(predictor.features), 'targets': list(TARGETS),
+        'feature_scaler': predictor.feature_scaler.as_dict(),
+        'target_scaler': predictor.target_scaler.as_dict(), **predictor.info}, indent=1) + '\n')
+    return weights, meta
+
+
+def load_checkpoint(path: str | Path) -> Predictor:
+    """Read a checkpoint written by save_checkpoint (<path>.pt + <path>.json).
+
+    Raises:
+        FileNotFoundError: either file is missing.
+        ConfigError: the JSON is not of this format or does not match the weights.
+    """
+    base = Path(path).with_suffix('')
+    meta_path = base.with_suffix('.json')
+    if not meta_path.is_file():
+        raise FileNotFoundError(f'checkpoint metadata not found: {meta_path}')
+    meta = json.loads(meta_path.read_text())
+    if meta.get('format') != FORMAT:
+        raise ConfigError(f'{meta_path}: format={meta.get("format")!r}, expected {FORMAT!r}')
+    architecture = Architecture(**meta['architecture'])
+    model = RecurrentPredictor(architecture)
+    state = _load_weights(base.with_suffix('.pt'))
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as error:
+        raise ConfigError(f'{base}.pt does not match {meta_path}: {error}') from None
+    info = {k: v for k, v in meta.items() if k not in (
+        'format', 'architecture', 'features', 'targets', 'feature_scaler', 'target_scaler')}
+    return Predictor(model, MinMaxScaler.from_dict(meta['feature_scaler']),
+                     MinMaxScaler.from_dict(meta['target_scaler']), tuple(meta['features']),
+                     info)
+
+
+def _load_weights(path: Path) -> dict[str, torch.Tensor]:
+    if not path.is_file():
+        raise FileNotFoundError(f'checkpoint weights not found: {path}')
+    state = torch.load(path, map_location='cpu', weights_only=True)
+    if isinstance(state, dict) and 'state_dict' in state:
+        state = state['state_dict']
+    if not isinstance(state, dict):
+        raise ConfigError(f'{path}: holds a {type(state).__name__}, not a state_dict')
+    return state
+
+
+def architecture_from_state_dict(state: dict[str, torch.Tensor], window: int) -> Architecture:
+    """Infer the architecture of a state_dict in the public layout (SPEC §4)."""
+    arch = 'gru' if any(k.startswith('gru.') for k in state) else 'lstm'
+    gates = 3 if arch == 'gru' else 4
+    if f'{arch}.weight_ih_l0' not in state or 'fc1.weight' not in state:
+        raise ConfigError(f'state_dict keys {sorted(state)[:6]}... are not gru.*/lstm.*, fc1, fc2')
+    weight_ih = state[f'{arch}.weight_ih_l0']
+    layers = 1 + max(int(m.group(1)) for k in state
+                     if (m := re.match(rf'{arch}\.weight_ih_l(\d+)', k)))
+    return Architecture(arch=arch, window=window, n_features=int(weight_ih.shape[1]),
+                        hidden=int(weight_ih.shape[0]) // gates, layers=layers,
+                        bidirectional=any(k.endswith('_reverse') for k in state),
+                        head=int(state['fc1.weight'].shape[0]),
+                        n_outputs=int(state['fc2.weight'].shape[0]))
+
+
+def load_state_dict_file(path: str | Path, *, window: int, feature_scaler: MinMaxScaler,
+                         target_scaler: MinMaxScaler) -> Predictor:
+    """A predictor from a bare state_dict in the public layout (features u, y, d)."""
+    state = _load_weights(Path(path))
+    model = RecurrentPredictor(architecture_from_state_dict(state, window))
+    model.load_state_dict(state)
+    return Predictor(model, feature_scaler, target_scaler, FEATURES, {'source': str(path)})

@@ -1,0 +1,225 @@
+"""Datasets of closed-loop MPC runs (SPEC §4): scenarios, generation, storage, loading.
+
+An episode is one 40-day crop cycle of the MPC baseline on a piece of a weather record, through
+the same in-process loop as `simulate` (and the same core as the ROS graph). Scenarios vary as
+the paper describes ("diverse environmental conditions and greenhouse constraints"): each
+episode draws its temperature and humidity bounds within agronomic ranges, its initial state,
+and small exploratory perturbations of the applied inputs, so that the data excites the
+dynamics beyond the MPC's own habits.
+
+On disk: DIR/manifest.json (scenarios and generation settings) and one compressed NPZ per
+episode, DIR/episodes/<id>.npz with arrays d (T, 4), u (T, 3), y (T, 4) at 900 s, where row t
+holds d(t), the u(t) applied over [t, t+1) and y(t); an episode is written atomically, so an
+interrupted generation resumes without duplicating or truncating one.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from datetime import datetime, timedelta
+import json
+import os
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import (ControlStatus, EconomicMPC, Measurement, MPCConfig,
+                                    OutputBounds, VanHentenPrediction)
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.plant.plant import X0
+from greenhouse_ros.weather import load_weather, synthetic_weather, Weather
+
+FEATURES = ('u_co2', 'u_vent', 'u_heat', 'y_dw', 'y_co2', 'y_temp', 'y_rh',
+            'd_rad', 'd_co2', 'd_temp', 'd_hum')
+"""Network input features in the order of the public checkpoints (SPEC §4): u, y, d."""
+TARGETS = ('y_dw', 'y_co2', 'y_temp', 'y_rh')
+"""Network outputs: y one step (900 s) ahead [g m-2, ppm, °C, %]."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One episode: which weather, which bounds, which start, which exploration."""
+
+    episode_id: str
+    weather: str
+    """'synthetic' or a weather file path."""
+    start: str
+    """First day, YYYY-MM-DD (UTC)."""
+    days: float
+    night_temp_c: tuple[float, float]
+    day_temp_c: tuple[float, float]
+    rh_max_pct: float
+    x0: tuple[float, float, float, float]
+    """Initial state [kg m-2, kg m-3, °C, kg m-3]."""
+    perturbation: float
+    """Std of the exploratory input noise, as a fraction of u_max (0: pure MPC)."""
+    seed: int
+    horizon: int = 24
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode's arrays at 900 s: d (T, 4), u (T, 3), y (T, 4)."""
+
+    d: NDArray[np.float64]
+    u: NDArray[np.float64]
+    y: NDArray[np.float64]
+
+    def features(self) -> NDArray[np.float64]:
+        """(T, 11) in FEATURES order."""
+        return np.hstack([self.u, self.y, self.d])
+
+
+def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 0,
+                   perturbation: float = 0.05, vary: bool = True) -> list[Scenario]:
+    """Cut each record into consecutive `days`-long crop cycles and draw their conditions."""
+    rng = np.random.default_rng(seed)
+    scenarios = []
+    for source in weather_paths:
+        record = _open(source, None, None)
+        if record.start is None:
+            raise ConfigError(f'weather={source!r}: its calendar origin is unknown')
+        per_episode = int(round(days * 86400 / record.step_s))
+        name = 'synthetic' if source == 'synthetic' else Path(source).stem
+        midnight = record.start.replace(hour=0, minute=0, second=0, microsecond=0)
+        if midnight < record.start:   # crop cycles start at midnight
+            midnight += timedelta(days=1)
+        skip = int(round((midnight - record.start).total_seconds() / record.step_s))
+        for i in range((len(record) - skip) // per_episode):
+            start = midnight + timedelta(days=i * days)
+            if vary:
+                night_low = float(rng.uniform(8.0, 12.0))
+                day_low = float(rng.uniform(14.0, 17.0))
+                bounds = ((night_low, night_low + rng.uniform(4.0, 6.0)),
+                          (day_low, day_low + rng.uniform(4.0, 6.0)), float(rng.uniform(80, 90)))
+                x0 = (float(X0[0] * rng.uniform(0.7, 1.5)), float(X0[1] * rng.uniform(0.7, 1.3)),
+                      float(rng.uniform(10.0, 18.0)), float(X0[3] * rng.uniform(0.8, 1.2)))
+            else:
+                bounds = ((10.0, 15.0), (15.0, 20.0), 85.0)
+                x0 = tuple(float(v) for v in X0)   # type: ignore[assignment]
+            scenarios.append(Scenario(
+                episode_id=f'{name}-{start:%Y%m%d}', weather=source,
+                start=f'{start:%Y-%m-%d}', days=days, night_temp_c=bounds[0],
+                day_temp_c=bounds[1], rh_max_pct=bounds[2], x0=x0,
+                perturbation=perturbation if vary else 0.0,
+                seed=int(rng.integers(2 ** 31))))
+    return scenarios
+
+
+_RECORDS: dict[str, Weather] = {}
+
+
+def _open(source: str, start: datetime | None, days: float | None) -> Weather:
+    if source == 'synthetic':
+        if start is None:   # a whole default year to cut seasons from
+            return synthetic_weather(start=datetime(2014, 1, 1), days=365)
+        return synthetic_weather(start=start, days=days or 40.0)
+    if source not in _RECORDS:   # each worker reads a file once
+        _RECORDS[source] = load_weather(source)
+    return _RECORDS[source].select(start=start, days=days) if start else _RECORDS[source]
+
+
+class PerturbedController:
+    """The MPC with small exploratory noise on its moves, kept within the input limits."""
+
+    def __init__(self, mpc: EconomicMPC, fraction: float, seed: int):
+        self.mpc, self.fraction = mpc, fraction
+        self.rng = np.random.default_rng(seed)
+        self.name = mpc.name
+
+    def act(self, measurement: Measurement,
+            forecast: NDArray[np.float64]) -> tuple[NDArray[np.float64], ControlStatus]:
+        u, status = self.mpc.act(measurement, forecast)
+        if self.fraction > 0:
+            limits = self.mpc.config.limits
+            noisy = u + self.fraction * limits.upper * self.rng.standard_normal(3)
+            night = forecast[0, 0] < 10.0
+            u = limits.project(noisy, measurement.u_applied, bool(night))
+        return u, status
+
+
+def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = None) -> Episode:
+    """Run one scenario's closed loop and return its arrays (T = steps + 1 rows)."""
+    weather = _open(scenario.weather, datetime.strptime(scenario.start, '%Y-%m-%d'),
+                    scenario.days)
+    bounds = OutputBounds(night_temp_c=scenario.night_temp_c, day_temp_c=scenario.day_temp_c,
+                          rh_max_pct=scenario.rh_max_pct)
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=scenario.horizon, bounds=bounds))
+    controller = PerturbedController(mpc, scenario.perturbation, scenario.seed)
+    trajectory = run_closed_loop(controller, weather, x0=np.array(scenario.x0),
+                                 forecast_steps=scenario.horizon, progress=progress)
+    u = trajectory.u.copy()
+    u[-1] = u[-2]   # the final row has no input; hold the last one so every row is finite
+    return Episode(d=trajectory.d, u=u, y=trajectory.y)
+
+
+def _generate_one(args: tuple[Scenario, str]) -> str:
+    scenario, folder = args
+    episode = run_episode(scenario)
+    target = Path(folder) / f'{scenario.episode_id}.npz'
+    partial = target.with_suffix('.partial.npz')
+    np.savez_compressed(partial, d=episode.d, u=episode.u, y=episode.y)
+    os.replace(partial, target)   # atomic: a file is either whole or absent
+    return scenario.episode_id
+
+
+def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 1,
+                     progress: Callable[[str], None] | None = None) -> list[str]:
+    """Generate every missing episode of `scenarios` into `out`; returns the ids generated.
+
+    Resumable: episodes already on disk are kept, partial files of an interrupted run are
+    redone; the manifest must describe the same scenarios.
+    """
+    out = Path(out)
+    episodes = out / 'episodes'
+    episodes.mkdir(parents=True, exist_ok=True)
+    manifest = out / 'manifest.json'
+    planned = {'features': list(FEATURES), 'step_s': 900.0,
+               'scenarios': [asdict(s) for s in scenarios]}
+    if manifest.exists():
+        existing = json.loads(manifest.read_text())
+        if existing['scenarios'] != json.loads(json.dumps(planned['scenarios'])):
+            raise ConfigError(f'{manifest}: a different dataset is already there; choose '
+                              'another --out or the same settings')
+    else:
+        manifest.write_text(json.dumps(planned, indent=1) + '\n')
+    for stale in episodes.glob('*.partial.npz'):
+        stale.unlink()
+    todo = [s for s in scenarios if not (episodes / f'{s.episode_id}.npz').exists()]
+    done = []
+    if jobs <= 1:
+        for s in todo:
+            done.append(_generate_one((s, str(episodes))))
+            if progress:
+                progress(done[-1])
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for episode_id in pool.map(_generate_one, [(s, str(episodes)) for s in todo]):
+                done.append(episode_id)
+                if progress:
+                    progress(episode_id)
+    return done
+
+
+def load_dataset(folder: str | Path) -> list[Episode]:
+    """The episodes of a dataset folder, in manifest order (missing ones skipped)."""
+    folder = Path(folder)
+    manifest = json.loads((folder / 'manifest.json').read_text())
+    episodes = []
+    for scenario in manifest['scenarios']:
+        path = folder / 'episodes' / f'{scenario["episode_id"]}.npz'
+        if path.exists():
+            with np.load(path) as data:
+                episodes.append(Episode(d=data['d'], u=data['u'], y=data['y']))
+    return episodes
+
+
+def iter_windows(lengths: list[int], window: int) -> Iterator[tuple[int, int]]:
+    """(episode, t) for every window rows t-window+1..t whose target t+1 is in the episode."""
+    for e, length in enumerate(lengths):
+        for t in range(window - 1, length - 1):
+            yield e, t

@@ -1,0 +1,70 @@
+"""The paper's predictors (SPEC §4): 2-layer bidirectional GRU or LSTM, 16 units per direction,
+last time step -> Linear 32->16 + ReLU + dropout -> Linear 16->4; one step (900 s) ahead.
+
+Module names follow the public checkpoint layout (`gru.*` / `lstm.*`, `fc1`, `fc2`), so such
+state_dicts load as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from greenhouse_ros.errors import require
+
+
+@dataclass(frozen=True)
+class Architecture:
+    """Shape of a predictor; the defaults are the paper's."""
+
+    arch: str = 'gru'
+    """'gru' or 'lstm'."""
+    window: int = 18
+    """Input steps of 900 s (6, 12, 18 or 24 in the paper)."""
+    n_features: int = 11
+    hidden: int = 16
+    """Units per direction."""
+    layers: int = 2
+    bidirectional: bool = True
+    head: int = 16
+    """Units of the hidden linear layer."""
+    dropout: float = 0.2
+    n_outputs: int = 4
+
+    def __post_init__(self) -> None:
+        require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
+        require(self.window >= 1, 'window', self.window, '>= 1')
+        require(0.0 <= self.dropout < 1.0, 'dropout', self.dropout, 'in [0, 1)')
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+class RecurrentPredictor(nn.Module):
+    """(batch, window, features) scaled to [0, 1] -> (batch, outputs) scaled y(t+1)."""
+
+    def __init__(self, architecture: Architecture = Architecture()):
+        super().__init__()
+        a = self.architecture = architecture
+        cell = nn.GRU if a.arch == 'gru' else nn.LSTM
+        recurrent = cell(a.n_features, a.hidden, num_layers=a.layers, batch_first=True,
+                         bidirectional=a.bidirectional)
+        setattr(self, a.arch, recurrent)
+        width = a.hidden * (2 if a.bidirectional else 1)
+        self.fc1 = nn.Linear(width, a.head)
+        self.dropout = nn.Dropout(a.dropout)
+        self.fc2 = nn.Linear(a.head, a.n_outputs)
+
+    @property
+    def recurrent(self) -> nn.Module:
+        return getattr(self, self.architecture.arch)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        sequence, _ = self.recurrent(x)
+        return self.fc2(self.dropout(torch.relu(self.fc1(sequence[:, -1, :]))))
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())

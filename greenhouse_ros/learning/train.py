@@ -1,0 +1,263 @@
+"""Training and evaluation of the predictors (SPEC §4): windows, folds, fitting, scores.
+
+Samples are windows of `window` consecutive rows of one episode (features u, y, d, scaled)
+with the next row's y as target; a window never crosses an episode boundary. Folds are
+contiguous blocks of the concatenated rows; a training window may not touch its fold's test
+block (its rows and its target stay outside), and the scalers are fitted on training rows only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+import math
+import time
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+import torch
+from torch import nn
+
+from greenhouse_ros.errors import require
+from greenhouse_ros.learning.checkpoints import Predictor
+from greenhouse_ros.learning.dataset import Episode, FEATURES, TARGETS
+from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
+from greenhouse_ros.learning.scaling import MinMaxScaler
+
+Y_COLUMNS = [FEATURES.index(t) for t in TARGETS]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings; `paper()` and `ours()` are the documented presets."""
+
+    epochs: int = 15
+    batch: int = 8
+    lr: float = 3e-5
+    """Adam learning rate."""
+    lr_step_epochs: int = 5
+    """StepLR: multiply the learning rate by lr_gamma every this many epochs."""
+    lr_gamma: float = 0.5
+    patience: int = 0
+    """Early stopping: stop after this many epochs without a better validation loss (0: off)."""
+    validation_fraction: float = 0.0
+    """Last part of the training windows held out for early stopping."""
+    seed: int = 0
+    device: str = 'auto'
+    """'auto' (CUDA when present), 'cpu' or 'cuda'."""
+    max_train_windows: int = 0
+    """Use at most this many training windows, evenly spread (0: all)."""
+
+    def __post_init__(self) -> None:
+        require(self.epochs >= 1, 'epochs', self.epochs, '>= 1')
+        require(self.batch >= 1, 'batch', self.batch, '>= 1')
+        require(self.lr > 0, 'lr', self.lr, '> 0')
+        require(0 <= self.validation_fraction < 0.5, 'validation_fraction',
+                self.validation_fraction, 'in [0, 0.5)')
+
+    @classmethod
+    def paper(cls, **overrides: object) -> TrainConfig:
+        """Adam 3e-5, StepLR, 15 epochs, MSE (SPEC §4)."""
+        return cls(**{'epochs': 15, 'lr': 3e-5, **overrides})  # type: ignore[arg-type]
+
+    @classmethod
+    def ours(cls, **overrides: object) -> TrainConfig:
+        """A larger learning rate with early stopping on a validation split."""
+        return cls(**{'epochs': 30, 'lr': 2e-3, 'patience': 4, 'validation_fraction': 0.1,
+                      **overrides})  # type: ignore[arg-type]
+
+
+@dataclass
+class Split:
+    """Window indices (episode, t) of a fold's training and test parts."""
+
+    train: NDArray[np.int64]
+    test: NDArray[np.int64]
+    test_rows: tuple[int, int]
+    """[first, last) global row index of the test block."""
+
+
+def episode_offsets(episodes: list[Episode]) -> NDArray[np.int64]:
+    return np.cumsum([0] + [len(e.y) for e in episodes])
+
+
+def windows(episodes: list[Episode], window: int) -> NDArray[np.int64]:
+    """(n, 2) of (episode, t): rows t-window+1..t as input, row t+1 as target."""
+    parts = [np.column_stack([np.full(len(e.y) - window, i), np.arange(window - 1,
+                                                                       len(e.y) - 1)])
+             for i, e in enumerate(episodes) if len(e.y) > window]
+    return np.vstack(parts).astype(np.int64) if parts else np.zeros((0, 2), np.int64)
+
+
+def fold_split(episodes: list[Episode], window: int, fold: int, folds: int = 10) -> Split:
+    """Contiguous fold `fold` of `folds` as test; training windows never touch it."""
+    require(0 <= fold < folds, 'fold', fold, f'in [0, {folds})')
+    offsets = episode_offsets(episodes)
+    total = int(offsets[-1])
+    first, last = fold * total // folds, (fold + 1) * total // folds
+    index = windows(episodes, window)
+    start = offsets[index[:, 0]] + index[:, 1] - (window - 1)   # first row of the window
+    end = offsets[index[:, 0]] + index[:, 1] + 1                 # target row
+    in_test = (start >= first) & (end < last)
+    touches = (end >= first) & (start < last)
+    return Split(train=index[~touches], test=index[in_test], test_rows=(first, last))
+
+
+def _rows(episodes: list[Episode], index: NDArray[np.int64], window: int
+          ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Physical windows (n, window, 11), targets (n, 4) and the current y (n, 4)."""
+    feats = [e.features() for e in episodes]
+    x = np.stack([feats[e][t - window + 1:t + 1] for e, t in index]) if len(index) else \
+        np.zeros((0, window, len(FEATURES)))
+    target = np.stack([episodes[e].y[t + 1] for e, t in index]) if len(index) else \
+        np.zeros((0, 4))
+    current = x[:, -1, Y_COLUMNS] if len(index) else np.zeros((0, 4))
+    return x, target, current
+
+
+def fit_scalers(episodes: list[Episode], index: NDArray[np.int64], window: int
+                ) -> tuple[MinMaxScaler, MinMaxScaler]:
+    """Scalers from the rows the training windows use (inputs and targets) and nothing else."""
+    rows: set[tuple[int, int]] = set()
+    for e, t in index:
+        rows.update((int(e), r) for r in range(t - window + 1, t + 2))
+    data = np.array([episodes[e].features()[r] for e, r in sorted(rows)])
+    return MinMaxScaler.fit(data), MinMaxScaler.fit(data[:, Y_COLUMNS])
+
+
+@dataclass
+class Evaluation:
+    """One-step-ahead errors on a set of windows."""
+
+    mse_scaled: float
+    rmse_scaled: float
+    rmse_physical: list[float]
+    """Per output [g m-2, ppm, °C, %]."""
+    persistence_rmse_scaled: float
+    persistence_rmse_physical: list[float]
+    samples: int
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+def evaluate(predictor: Predictor, episodes: list[Episode], index: NDArray[np.int64]
+             ) -> Evaluation:
+    window = predictor.architecture.window
+    x, target, current = _rows(episodes, index, window)
+    predicted = predictor.predict(x)
+    scale = predictor.target_scaler
+    z_err = scale.transform(predicted) - scale.transform(target)
+    p_err = scale.transform(current) - scale.transform(target)
+    mse = float(np.mean(z_err ** 2))
+    return Evaluation(
+        mse_scaled=mse, rmse_scaled=math.sqrt(mse),
+        rmse_physical=np.sqrt(np.mean((predicted - target) ** 2, axis=0)).tolist(),
+        persistence_rmse_scaled=float(np.sqrt(np.mean(p_err ** 2))),
+        persistence_rmse_physical=np.sqrt(np.mean((current - target) ** 2, axis=0)).tolist(),
+        samples=len(index))
+
+
+@dataclass
+class History:
+    train_loss: list[float] = field(default_factory=list)
+    validation_loss: list[float] = field(default_factory=list)
+    best_epoch: int = 0
+    seconds: float = 0.0
+
+
+def _device(name: str) -> torch.device:
+    if name == 'auto':
+        return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
+    return torch.device(name)
+
+
+def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Architecture,
+          config: TrainConfig, *, progress: Callable[[int, int, float], None] | None = None
+          ) -> tuple[Predictor, History]:
+    """Fit a predictor on the windows `index`; deterministic for a given seed on CPU.
+
+    progress(epoch, batches_done, running_loss) is called after every 50 batches and at the
+    end of each epoch.
+    """
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    if config.max_train_windows and len(index) > config.max_train_windows:
+        keep = np.linspace(0, len(index) - 1, config.max_train_windows).round().astype(int)
+        index = index[keep]
+    n_val = int(round(len(index) * config.validation_fraction))
+    train_index, val_index = index[:len(index) - n_val], index[len(index) - n_val:]
+    feature_scaler, target_scaler = fit_scalers(episodes, train_index, architecture.window)
+    device = _device(config.device)
+
+    def tensors(idx: NDArray[np.int64]) -> tuple[torch.Tensor, torch.Tensor]:
+        x, target, _ = _rows(episodes, idx, architecture.window)
+        return (torch.as_tensor(feature_scaler.transform(x), dtype=torch.float32),
+                torch.as_tensor(target_scaler.transform(target), dtype=torch.float32))
+
+    x_train, y_train = tensors(train_index)
+    x_val, y_val = tensors(val_index)
+    model = RecurrentPredictor(architecture).to(device)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    scheduler = torch.optim.lr_scheduler.StepLR(optimiser, step_size=config.lr_step_epochs,
+                                                gamma=config.lr_gamma)
+    loss_fn = nn.MSELoss()
+    history, best, best_state, stale = History(), math.inf, None, 0
+    t0 = time.perf_counter()
+    for epoch in range(config.epochs):
+        model.train()
+        order = rng.permutation(len(x_train))
+        total, count = 0.0, 0
+        for b, first in enumerate(range(0, len(order), config.batch)):
+            batch = order[first:first + config.batch]
+            xb, yb = x_train[batch].to(device), y_train[batch].to(device)
+            optimiser.zero_grad()
+            loss = loss_fn(model(xb), yb)
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(batch)
+            count += len(batch)
+            if progress is not None and b % 50 == 49:
+                progress(epoch, b + 1, total / count)
+        scheduler.step()
+        history.train_loss.append(total / max(count, 1))
+        if len(x_val):
+            model.eval()
+            with torch.no_grad():
+                val = float(loss_fn(model(x_val.to(device)), y_val.to(device)))
+            history.validation_loss.append(val)
+            if val < best:
+                best, stale, history.best_epoch = val, 0, epoch
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            else:
+                stale += 1
+            if config.patience and stale >= config.patience:
+                break
+        else:
+            history.best_epoch = epoch
+        if progress is not None:
+            progress(epoch, -1, history.train_loss[-1])
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    history.seconds = time.perf_counter() - t0
+    model = model.to('cpu').eval()
+    return Predictor(model, feature_scaler, target_scaler), history
+
+
+def rollout_rmse(predictor: Predictor, episodes: list[Episode], index: NDArray[np.int64],
+                 horizon: int = 24) -> NDArray[np.float64]:
+    """Autoregressive error: RMSE per output (4,) of y(t+horizon) predicted from windows
+    ending at t, each predicted y fed back with the recorded u and d."""
+    window = predictor.architecture.window
+    feats = [e.features() for e in episodes]
+    usable = np.array([(e, t) for e, t in index if t + horizon < len(feats[e])], dtype=np.int64)
+    if not len(usable):
+        return np.full(4, np.nan)
+    current = np.stack([feats[e][t - window + 1:t + 1] for e, t in usable])
+    for h in range(1, horizon + 1):
+        y_next = predictor.predict(current)
+        row = np.stack([feats[e][t + h] for e, t in usable]).copy()
+        row[:, Y_COLUMNS] = y_next
+        current = np.concatenate([current[:, 1:], row[:, None, :]], axis=1)
+    truth = np.stack([episodes[e].y[t + horizon] for e, t in usable])
+    return np.sqrt(np.mean((current[:, -1, Y_COLUMNS] - truth) ** 2, axis=0))

@@ -1,0 +1,188 @@
+"""Learning pipeline: the paper's network, scaling, windows and folds, checkpoints, training."""
+
+from datetime import datetime
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.learning.checkpoints import (load_checkpoint, load_state_dict_file,
+                                                 save_checkpoint)
+from greenhouse_ros.learning.dataset import Episode, FEATURES
+from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
+from greenhouse_ros.learning.scaling import MinMaxScaler
+from greenhouse_ros.learning.train import (evaluate, fit_scalers, fold_split, rollout_rmse,
+                                           train, TrainConfig, windows)
+
+
+def toy_episodes(lengths=(60, 45, 80), seed=0):
+    """Smooth synthetic episodes whose y follows its inputs (learnable, not van Henten)."""
+    rng = np.random.default_rng(seed)
+    episodes = []
+    for n in lengths:
+        t = np.arange(n)
+        d = np.column_stack([200 + 150 * np.sin(t / 8), np.full(n, 7.5e-4),
+                             8 + 3 * np.sin(t / 12), np.full(n, 6e-3)])
+        u = np.column_stack([rng.uniform(0, 1.2, n), rng.uniform(0, 7.5, n),
+                             rng.uniform(0, 150, n)])
+        y = np.zeros((n, 4))
+        y[0] = [5.0, 600.0, 15.0, 80.0]
+        for k in range(n - 1):
+            y[k + 1] = y[k] + [0.01 * d[k, 0] / 100, 20 * (u[k, 0] - 0.6),
+                               0.05 * (u[k, 2] - 75) / 10 - 0.1 * (y[k, 2] - d[k, 2]),
+                               -0.5 * (u[k, 1] - 3.75)]
+            y[k + 1, 3] = np.clip(y[k + 1, 3], 50, 95)
+        episodes.append(Episode(d=d, u=u, y=y))
+    return episodes
+
+
+def test_architecture_and_parameter_count_match_the_paper():
+    for arch, gates in (('gru', 3), ('lstm', 4)):
+        model = RecurrentPredictor(Architecture(arch=arch, window=18))
+        out = model(torch.zeros(5, 18, 11))
+        assert out.shape == (5, 4)
+        # 2 bidirectional layers of 16 units: layer 0 sees 11 features, layer 1 sees 32.
+        per_direction = (gates * 16 * (11 + 16) + 2 * gates * 16
+                         + gates * 16 * (32 + 16) + 2 * gates * 16)
+        expected = 2 * per_direction + (32 * 16 + 16) + (16 * 4 + 4)
+        assert parameter_count(model) == expected, arch
+        assert {k.split('.')[0] for k in model.state_dict()} == {arch, 'fc1', 'fc2'}
+
+
+def test_scaling_round_trips_and_maps_to_the_unit_interval():
+    data = np.random.default_rng(1).normal(size=(100, 11)) * 50 + 10
+    scaler = MinMaxScaler.fit(data)
+    z = scaler.transform(data)
+    assert z.min() == pytest.approx(0) and z.max() == pytest.approx(1)
+    np.testing.assert_allclose(scaler.inverse(z), data, rtol=1e-12)
+    np.testing.assert_array_equal(MinMaxScaler.from_dict(scaler.as_dict()).low, scaler.low)
+    constant = MinMaxScaler.fit(np.ones((5, 2)))
+    assert np.all(constant.transform(np.ones((5, 2))) == 0)
+
+
+def test_windows_never_cross_an_episode_boundary():
+    episodes = toy_episodes((10, 7))
+    index = windows(episodes, 6)
+    assert len(index) == (10 - 6) + (7 - 6)
+    for e, t in index:
+        assert t - 5 >= 0 and t + 1 < len(episodes[e].y)
+
+
+@pytest.mark.parametrize('fold', [0, 4, 9])
+def test_a_folds_test_rows_are_never_seen_in_training(fold):
+    episodes = toy_episodes()
+    window = 6
+    split = fold_split(episodes, window, fold)
+    first, last = split.test_rows
+    offsets = np.cumsum([0] + [len(e.y) for e in episodes])
+    for e, t in split.train:
+        rows = range(offsets[e] + t - window + 1, offsets[e] + t + 2)
+        assert not any(first <= r < last for r in rows)
+    assert len(split.test) > 0
+    # The scalers see only training rows: a value planted in the test block cannot move them.
+    planted = [Episode(d=e.d, u=e.u.copy(), y=e.y) for e in episodes]
+    g = int(split.test[0][0])
+    planted[g].u[split.test[0][1], 2] = 1e6
+    f_before, _ = fit_scalers(episodes, split.train, window)
+    f_after, _ = fit_scalers(planted, split.train, window)
+    np.testing.assert_array_equal(f_before.high, f_after.high)
+
+
+def test_checkpoint_round_trip_and_foreign_state_dict(tmp_path):
+    episodes = toy_episodes()
+    architecture = Architecture(arch='lstm', window=6)
+    predictor, _ = train(episodes, windows(episodes, 6), architecture,
+                         TrainConfig(epochs=1, batch=32, lr=1e-3))
+    predictor.info['note'] = 'test'
+    weights, meta = save_checkpoint(predictor, tmp_path / 'lstm6')
+    assert json.loads(meta.read_text())['features'] == list(FEATURES)
+    back = load_checkpoint(tmp_path / 'lstm6')
+    x = np.stack([episodes[0].features()[:6]] * 3)
+    np.testing.assert_allclose(back.predict(x), predictor.predict(x), rtol=1e-6)
+    assert back.info['note'] == 'test'
+    # A bare state_dict in the public layout (gru.*, fc1, fc2) loads with inferred shape.
+    foreign = RecurrentPredictor(Architecture(arch='gru', window=18))
+    torch.save(foreign.state_dict(), tmp_path / 'public.pt')
+    loaded = load_state_dict_file(tmp_path / 'public.pt', window=18,
+                                  feature_scaler=predictor.feature_scaler,
+                                  target_scaler=predictor.target_scaler)
+    assert loaded.architecture.arch == 'gru' and loaded.architecture.hidden == 16
+    assert loaded.architecture.bidirectional and loaded.architecture.layers == 2
+    for key, value in foreign.state_dict().items():
+        assert torch.equal(loaded.model.state_dict()[key], value)
+    torch.save({'not': 'weights'}, tmp_path / 'junk.pt')
+    with pytest.raises(ConfigError, match='are not gru'):
+        load_state_dict_file(tmp_path / 'junk.pt', window=18,
+                             feature_scaler=predictor.feature_scaler,
+                             target_scaler=predictor.target_scaler)
+
+
+def test_training_lowers_the_loss_deterministically():
+    episodes = toy_episodes()
+    index = windows(episodes, 6)
+    config = TrainConfig(epochs=6, batch=16, lr=3e-3, seed=3)
+    a, history = train(episodes, index, Architecture(window=6, dropout=0.0), config)
+    b, _ = train(episodes, index, Architecture(window=6, dropout=0.0), config)
+    assert history.train_loss[-1] < 0.5 * history.train_loss[0], history.train_loss
+    for key, value in a.model.state_dict().items():
+        assert torch.equal(b.model.state_dict()[key], value)
+    result = evaluate(a, episodes, index)
+    assert result.rmse_scaled == pytest.approx(np.sqrt(result.mse_scaled))
+    assert len(result.rmse_physical) == 4 and result.samples == len(index)
+    assert np.all(np.isfinite(rollout_rmse(a, episodes, index[:20], horizon=5)))
+
+
+def test_early_stopping_keeps_the_best_validation_epoch():
+    episodes = toy_episodes()
+    index = windows(episodes, 6)
+    _, history = train(episodes, index, Architecture(window=6),
+                       TrainConfig.ours(epochs=8, batch=16, patience=2))
+    assert history.validation_loss
+    assert history.best_epoch == int(np.argmin(history.validation_loss))
+
+
+def test_paper_preset_is_the_papers():
+    paper = TrainConfig.paper()
+    assert (paper.lr, paper.epochs) == (3e-5, 15)
+    with pytest.raises(ConfigError, match='batch=0'):
+        TrainConfig(batch=0)
+
+
+def test_dataset_scenarios_vary_and_stay_agronomic():
+    from greenhouse_ros.learning.dataset import plan_scenarios
+    scenarios = plan_scenarios(['synthetic'], days=40, seed=1)
+    assert len(scenarios) == 9   # a synthetic year holds nine 40-day cycles
+    assert len({s.episode_id for s in scenarios}) == 9
+    assert scenarios[0].start == '2014-01-01' and scenarios[1].start == '2014-02-10'
+    for s in scenarios:
+        assert 8 <= s.night_temp_c[0] < s.night_temp_c[1] <= 18
+        assert 14 <= s.day_temp_c[0] < s.day_temp_c[1] <= 23 and 80 <= s.rh_max_pct <= 90
+        assert datetime.strptime(s.start, '%Y-%m-%d')
+    assert len({s.night_temp_c for s in scenarios}) == 9
+
+
+def test_dataset_generation_resumes_without_duplicating_episodes(tmp_path):
+    from dataclasses import replace
+
+    from greenhouse_ros.learning.dataset import generate_dataset, load_dataset, plan_scenarios
+    scenarios = [replace(s, days=0.1, horizon=6) for s in
+                 plan_scenarios(['synthetic'], days=40, seed=2)[:3]]
+    out = tmp_path / 'data'
+
+    def interrupt(episode_id):
+        raise KeyboardInterrupt   # the user stops it after the first episode
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset(scenarios, out, progress=interrupt)
+    (out / 'episodes' / f'{scenarios[1].episode_id}.partial.npz').write_bytes(b'half')
+    assert generate_dataset(scenarios, out) == [s.episode_id for s in scenarios[1:]]
+    assert generate_dataset(scenarios, out) == []
+    files = sorted(p.name for p in (out / 'episodes').iterdir())
+    assert files == sorted(f'{s.episode_id}.npz' for s in scenarios)
+    episodes = load_dataset(out)
+    assert len(episodes) == 3 and all(len(e.y) == 11 for e in episodes)
+    assert all(np.isfinite(e.features()).all() for e in episodes)
+    with pytest.raises(ConfigError, match='a different dataset is already there'):
+        generate_dataset(scenarios[:2], out)
