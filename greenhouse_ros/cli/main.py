@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from greenhouse_ros import __version__
-from greenhouse_ros.cli import replay, run, score, simulate
+from greenhouse_ros.cli import crossval, dataset, replay, run, score, simulate, train
 from greenhouse_ros.errors import GreenhouseError
 
 SUBCOMMANDS = {
@@ -14,6 +14,9 @@ SUBCOMMANDS = {
     'run': (run, 'run the season through the ROS 2 graph (four processes) and score its bag'),
     'score': (score, 'score recorded bags (MCAP) from the message contract alone'),
     'replay': (replay, "publish a bag's topics on the live ROS 2 graph with its clock"),
+    'dataset': (dataset, 'generate training data from closed-loop MPC runs over weather'),
+    'train': (train, 'train one BiGRU/BiLSTM predictor and score it on held-out data'),
+    'crossval': (crossval, "10-fold cross-validation over the paper's grid, tables, figures"),
 }
 
 

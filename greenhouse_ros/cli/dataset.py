@@ -1,0 +1,48 @@
+"""`greenhouse-ros dataset`: closed-loop MPC episodes over weather records, for training."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+import time
+
+from greenhouse_ros.learning.dataset import generate_dataset, plan_scenarios
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--weather', nargs='+', required=True,
+                        help="weather files (or 'synthetic'), each cut into crop cycles")
+    parser.add_argument('--out', type=Path, required=True, help='dataset folder')
+    parser.add_argument('--jobs', type=int, default=1, help='parallel processes (one per core)')
+    parser.add_argument('--days', type=float, default=40.0, help='crop cycle length [days]')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the scenario variation')
+    parser.add_argument('--perturbation', type=float, default=0.05,
+                        help='std of the exploratory input noise, as a fraction of u_max')
+    parser.add_argument('--no-variation', action='store_true',
+                        help='SPEC bounds and initial state for every episode, no input noise')
+    parser.add_argument('--limit', type=int, default=0,
+                        help='generate only the first N episodes of the plan (0: all)')
+
+
+def main(args: argparse.Namespace) -> int:
+    scenarios = plan_scenarios(args.weather, days=args.days, seed=args.seed,
+                               perturbation=args.perturbation, vary=not args.no_variation)
+    if args.limit:
+        scenarios = scenarios[:args.limit]
+    from tqdm import tqdm
+    existing = args.out / 'episodes'
+    have = {p.stem for p in existing.glob('*.npz')} if existing.is_dir() else set()
+    todo = sum(1 for s in scenarios if s.episode_id not in have)
+    steps = int(round(args.days * 96))
+    print(f'{len(scenarios)} episodes of {steps} steps planned, {todo} to generate '
+          f'with {args.jobs} job(s)', file=sys.stderr)
+    t0 = time.perf_counter()
+    with tqdm(total=todo, unit='episode', file=sys.stderr,
+              mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
+        done = generate_dataset(scenarios, args.out, jobs=args.jobs,
+                                progress=lambda episode_id: bar.update(1))
+    wall = time.perf_counter() - t0
+    print(f'generated {len(done)} episodes ({len(done) * steps} steps) in {wall:.0f} s; '
+          f'{args.out} holds {len(scenarios)} episodes ({len(scenarios) * steps} steps)')
+    return 0

@@ -1,0 +1,249 @@
+"""10-fold cross-validation over the paper's grid (SPEC §4), its tables and figures.
+
+Each (arch, window, batch, fold) cell trains one predictor on the fold's training windows and
+scores it on the fold's test windows beside the persistence baseline y(t+1) = y(t). Results
+go to results.csv one row per cell as soon as it finishes, so a run resumes where it stopped.
+Table 3: MSE and RMSE (scaled outputs, as the paper) mean ± std over folds, RMSE per output in
+physical units; Table 4: GRU vs LSTM t-tests per (window, batch); Figure 3: box plots of RMSE;
+Figure 4: RMSE against the fraction of training data used.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+import csv
+from dataclasses import dataclass, replace
+import itertools
+import math
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+
+from greenhouse_ros.learning.dataset import load_dataset
+from greenhouse_ros.learning.networks import Architecture
+from greenhouse_ros.learning.train import evaluate, fold_split, train, TrainConfig
+
+PAPER_GRID = {'arch': ('gru', 'lstm'), 'window': (6, 12, 18, 24), 'batch': (8, 16, 32)}
+Row = dict[str, Any]
+
+COLUMNS = ('arch', 'window', 'batch', 'fold', 'mse', 'rmse', 'persistence_rmse',
+           'rmse_dw_g_m2', 'rmse_co2_ppm', 'rmse_temp_c', 'rmse_rh_pct', 'train_windows',
+           'test_windows', 'epochs', 'seconds')
+
+
+@dataclass(frozen=True)
+class Cell:
+    arch: str
+    window: int
+    batch: int
+    fold: int
+
+    @property
+    def key(self) -> tuple[str, int, int, int]:
+        return (self.arch, self.window, self.batch, self.fold)
+
+
+def grid(archs: Iterable[str], windows_: Iterable[int], batches: Iterable[int],
+         folds: Iterable[int]) -> list[Cell]:
+    return [Cell(a, w, b, f) for a, w, b, f in itertools.product(archs, windows_, batches, folds)]
+
+
+_EPISODES: dict[str, list] = {}
+
+
+def run_cell(cell: Cell, data: str, config: TrainConfig, folds: int) -> Row:
+    """Train and score one cell (in a worker process: one torch thread each)."""
+    import torch
+    torch.set_num_threads(1)
+    if data not in _EPISODES:
+        _EPISODES[data] = load_dataset(data)
+    episodes = _EPISODES[data]
+    split = fold_split(episodes, cell.window, cell.fold, folds)
+    architecture = Architecture(arch=cell.arch, window=cell.window)
+    predictor, history = train(episodes, split.train, architecture,
+                               replace(config, batch=cell.batch, seed=config.seed + cell.fold))
+    result = evaluate(predictor, episodes, split.test)
+    return {'arch': cell.arch, 'window': cell.window, 'batch': cell.batch, 'fold': cell.fold,
+            'mse': result.mse_scaled, 'rmse': result.rmse_scaled,
+            'persistence_rmse': result.persistence_rmse_scaled,
+            **dict(zip(COLUMNS[7:11], result.rmse_physical)),
+            'train_windows': min(len(split.train), config.max_train_windows or len(split.train)),
+            'test_windows': result.samples, 'epochs': len(history.train_loss),
+            'seconds': history.seconds}
+
+
+def _run(args: tuple[Cell, str, TrainConfig, int]) -> Row:
+    return run_cell(*args)
+
+
+def read_results(path: Path) -> list[Row]:
+    if not path.exists():
+        return []
+    with path.open(newline='') as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for key in ('window', 'batch', 'fold', 'train_windows', 'test_windows', 'epochs'):
+            row[key] = int(row[key])
+        for key in COLUMNS[4:11] + ('seconds',):
+            row[key] = float(row[key])
+    return rows
+
+
+def cross_validate(data: str | Path, cells: list[Cell], out: str | Path, config: TrainConfig, *,
+                   folds: int = 10, jobs: int = 1,
+                   progress: Callable[[Row], None] | None = None
+                   ) -> list[Row]:
+    """Run every cell not yet in out/results.csv; returns all rows."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'results.csv'
+    done = {(r['arch'], r['window'], r['batch'], r['fold']) for r in read_results(path)}
+    todo = [c for c in cells if c.key not in done]
+    new_file = not path.exists()
+    with path.open('a', newline='') as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS)
+        if new_file:
+            writer.writeheader()
+        tasks = [(c, str(data), config, folds) for c in todo]
+        if jobs <= 1:
+            results: Iterable[Row] = map(_run, tasks)
+        else:
+            pool = ProcessPoolExecutor(max_workers=jobs)
+            results = pool.map(_run, tasks)
+        for row in results:
+            writer.writerow(row)
+            f.flush()
+            if progress is not None:
+                progress(row)
+        if jobs > 1:
+            pool.shutdown()
+    return read_results(path)
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    a = np.asarray(values, dtype=float)
+    return float(a.mean()), float(a.std(ddof=1)) if a.size > 1 else 0.0
+
+
+def table3(rows: list[Row]) -> str:
+    """Markdown: per configuration, scaled MSE/RMSE mean ± std and physical RMSE means."""
+    lines = ['| Model | BS | WS | folds | MSE | RMSE | persistence RMSE | RMSE dry weight '
+             '[g m-2] | RMSE CO2 [ppm] | RMSE temp. [°C] | RMSE RH [%] |',
+             '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+    for (arch, batch, window), group in _groups(rows, ('arch', 'batch', 'window')):
+        mse, mse_sd = _mean_std([r['mse'] for r in group])
+        rmse, rmse_sd = _mean_std([r['rmse'] for r in group])
+        pers, pers_sd = _mean_std([r['persistence_rmse'] for r in group])
+        physical = [np.mean([r[c] for r in group]) for c in COLUMNS[7:11]]
+        lines.append(f'| {arch.upper()} | {batch} | {window} | {len(group)} | '
+                     f'{mse:.5f} ± {mse_sd:.5f} | {rmse:.5f} ± {rmse_sd:.5f} | '
+                     f'{pers:.5f} ± {pers_sd:.5f} | '
+                     + ' | '.join(f'{v:.3f}' for v in physical) + ' |')
+    return '\n'.join(lines)
+
+
+def table4(rows: list[Row]) -> str:
+    """Markdown: Welch's and Student's t-test of RMSE, GRU vs LSTM, per (batch, window)."""
+    from scipy import stats
+    lines = ['| BS | WS | folds | mean RMSE GRU − LSTM | Welch t (df) | p | Student t (df) | p |',
+             '|---:|---:|---:|---:|---:|---:|---:|---:|']
+    by = {k: g for k, g in _groups(rows, ('arch', 'batch', 'window'))}
+    for batch, window in sorted({(r['batch'], r['window']) for r in rows}):
+        gru = [r['rmse'] for r in by.get(('gru', batch, window), [])]
+        lstm = [r['rmse'] for r in by.get(('lstm', batch, window), [])]
+        if len(gru) < 2 or len(lstm) < 2:
+            continue
+        welch = stats.ttest_ind(gru, lstm, equal_var=False)
+        student = stats.ttest_ind(gru, lstm, equal_var=True)
+        v1, v2, n1, n2 = np.var(gru, ddof=1), np.var(lstm, ddof=1), len(gru), len(lstm)
+        df_welch = (v1 / n1 + v2 / n2) ** 2 / ((v1 / n1) ** 2 / (n1 - 1)
+                                               + (v2 / n2) ** 2 / (n2 - 1)) if v1 + v2 else 0
+        lines.append(f'| {batch} | {window} | {min(n1, n2)} | {np.mean(gru) - np.mean(lstm):+.5f}'
+                     f' | {welch.statistic:.3f} ({df_welch:.1f}) | {welch.pvalue:.3g} | '
+                     f'{student.statistic:.3f} ({n1 + n2 - 2}) | {student.pvalue:.3g} |')
+    return '\n'.join(lines)
+
+
+def _groups(rows: list[Row], keys: tuple[str, ...]) -> Iterator[tuple[tuple, list[Row]]]:
+    ordered = sorted(rows, key=lambda r: tuple(r[k] for k in keys))
+    for key, group in itertools.groupby(ordered, key=lambda r: tuple(r[k] for k in keys)):
+        yield key, list(group)
+
+
+def box_plots(rows: list[Row], path: Path) -> Path:
+    """Figure 3: RMSE over folds per configuration, GRU beside LSTM."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    configs = sorted({(r['batch'], r['window']) for r in rows})
+    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(configs)), 4.5))
+    for offset, arch, color in ((-0.2, 'gru', 'tab:green'), (0.2, 'lstm', 'tab:purple')):
+        data = [[r['rmse'] for r in rows if (r['arch'], r['batch'], r['window']) ==
+                 (arch, b, w)] for b, w in configs]
+        positions = [i + offset for i in range(len(configs))]
+        present = [(p, d) for p, d in zip(positions, data) if d]
+        if present:
+            box = ax.boxplot([d for _, d in present], positions=[p for p, _ in present],
+                             widths=0.35, patch_artist=True)
+            for patch in box['boxes']:
+                patch.set_facecolor(color)
+                patch.set_alpha(0.5)
+            ax.plot([], [], color=color, lw=6, alpha=0.5, label=arch.upper())
+    ax.set_xticks(range(len(configs)), [f'BS {b}\nWS {w}' for b, w in configs], fontsize=8)
+    ax.set_ylabel('RMSE (scaled outputs)')
+    ax.set_title('Cross-validation RMSE over folds')
+    ax.legend()
+    ax.grid(alpha=0.3, axis='y')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def learning_curve(data: str | Path, arch_windows: list[tuple[str, int]], batch: int,
+                   config: TrainConfig, fractions: Iterable[float], path: Path, *, fold: int = 0,
+                   folds: int = 10, progress: Callable[[str], None] | None = None) -> Path:
+    """Figure 4: test RMSE against the fraction of the fold's training windows used."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    episodes = load_dataset(data)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    rows = []
+    for arch, window in arch_windows:
+        split = fold_split(episodes, window, fold, folds)
+        xs, ys = [], []
+        for fraction in fractions:
+            n = max(1, int(round(fraction * len(split.train))))
+            # The first n windows: the data a grower would have after that share of the time.
+            predictor, _ = train(episodes, split.train[:n], Architecture(arch=arch, window=window),
+                                 replace(config, batch=batch, max_train_windows=0))
+            rmse = evaluate(predictor, episodes, split.test).rmse_scaled
+            xs.append(100 * fraction)
+            ys.append(rmse)
+            rows.append((arch, window, fraction, rmse))
+            if progress is not None:
+                progress(f'{arch}{window} {100 * fraction:.0f} %: RMSE {rmse:.4f}')
+        ax.plot(xs, ys, marker='o', label=f'{arch.upper()} (WS {window}, BS {batch})')
+    ax.set_xlabel('training data used [%]')
+    ax.set_ylabel('test RMSE (scaled outputs)')
+    ax.set_title(f'Learning curve (fold {fold})')
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    with path.with_suffix('.csv').open('w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(['arch', 'window', 'fraction', 'rmse'])
+        writer.writerows(rows)
+    return path
+
+
+def best(rows: list[Row], arch: str) -> tuple[int, int, float]:
+    """(batch, window, mean RMSE) of the best configuration of `arch`."""
+    scored = [((b, w), np.mean([r['rmse'] for r in g]))
+              for (a, b, w), g in _groups(rows, ('arch', 'batch', 'window')) if a == arch]
+    (b, w), rmse = min(scored, key=lambda s: s[1])
+    return int(b), int(w), float(rmse) if not math.isnan(rmse) else rmse
