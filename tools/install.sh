@@ -12,11 +12,16 @@ if [ ! -x "$venv/bin/python" ]; then
   echo "install: creating $venv with $($python --version)" >&2
   "$python" -m venv "$venv"
 fi
-pip=("$venv/bin/python" -m pip install --quiet --disable-pip-version-check)
-"${pip[@]}" "$(grep -E '^torch==' requirements.txt)"
-"${pip[@]}" -r requirements.txt
+pip_install() {
+  # This machine's pip configuration lists index folders that may not exist; pip warns about
+  # each one on every package, which would bury real messages.
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "$@" \
+    2> >(grep -v 'is ignored: it is neither a file nor a directory' >&2)
+}
+pip_install "$(grep -E '^torch==' requirements.txt)"
+pip_install -r requirements.txt
 if [ "${1:-}" = "--test" ]; then
-  "${pip[@]}" -r requirements-test.txt
+  pip_install -r requirements-test.txt
 fi
-"${pip[@]}" --no-deps --no-build-isolation -e .
+pip_install --no-deps --no-build-isolation -e .
 echo "install: done ($venv)" >&2

@@ -16,8 +16,6 @@ from mcap.writer import CompressionType, Writer
 from greenhouse_ros import __version__
 from greenhouse_ros.bag.schema import message_definition
 
-INFINITE = (9223372036, 854775807)   # RMW_DURATION_INFINITE as rosbag2 writes it
-
 
 @dataclass(frozen=True)
 class OfferedQos:
