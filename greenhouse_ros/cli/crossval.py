@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--fold', nargs='+', type=int, default=None,
                         help='run only these folds (default: all)')
     parser.add_argument('--jobs', type=int, default=1, help='parallel processes')
+    parser.add_argument('--max-test-windows', type=int, default=0,
+                        help='score each fold on at most this many test windows, evenly '
+                             'spread (0: all)')
     parser.add_argument('--learning-curve', action='store_true',
                         help='also Figure 4 for the best GRU and LSTM (5-95 %% of the data)')
     add_training_arguments(parser)
@@ -42,7 +45,8 @@ def main(args: argparse.Namespace) -> int:
                                 f'fold {row["fold"]}: RMSE {row["rmse"]:.4f}')
             bar.update(1)
         rows = cross_validate(args.data, cells, args.out, config, folds=args.folds,
-                              jobs=args.jobs, progress=progress)
+                              jobs=args.jobs, residual=args.residual,
+                              max_test_windows=args.max_test_windows, progress=progress)
     rows = [r for r in rows if (r['arch'], r['window'], r['batch'], r['fold'])
             in {c.key for c in cells}]
     t3, t4 = table3(rows), table4(rows)
@@ -56,7 +60,7 @@ def main(args: argparse.Namespace) -> int:
         batch = best(rows, pairs[0][0])[0]
         learning_curve(args.data, pairs, batch, config,
                        [0.05, 0.15, 0.3, 0.45, 0.6, 0.75, 0.95],
-                       args.out / 'figure4_learning_curve.png',
+                       args.out / 'figure4_learning_curve.png', residual=args.residual,
                        progress=lambda text: print(text, file=sys.stderr))
     print(f'\nwrote table3.md, table4.md and the figures to {args.out}/', file=sys.stderr)
     return 0

@@ -25,6 +25,9 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                         help='use at most this many training windows, evenly spread (0: all)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--device', default='auto', help="'auto' (CUDA when present), 'cpu'")
+    parser.add_argument('--residual', action=argparse.BooleanOptionalAction, default=True,
+                        help='predict the change of y (ours, default) or y itself (as the '
+                             'paper, --no-residual); the same parameters either way')
 
 
 def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
@@ -50,7 +53,7 @@ def main(args: argparse.Namespace) -> int:
     episodes = load_dataset(args.data)
     split = fold_split(episodes, args.window, args.fold)
     config = training_config(args, batch=args.batch)
-    architecture = Architecture(arch=args.arch, window=args.window)
+    architecture = Architecture(arch=args.arch, window=args.window, residual=args.residual)
     from tqdm import tqdm
     batches = -(-min(len(split.train), config.max_train_windows or len(split.train))
                 // config.batch)

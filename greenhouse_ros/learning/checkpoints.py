@@ -76,7 +76,9 @@ def load_checkpoint(path: str | Path) -> Predictor:
     meta = json.loads(meta_path.read_text())
     if meta.get('format') != FORMAT:
         raise ConfigError(f'{meta_path}: format={meta.get("format")!r}, expected {FORMAT!r}')
-    architecture = Architecture(**meta['architecture'])
+    fields = dict(meta['architecture'])
+    fields['y_columns'] = tuple(fields.get('y_columns', (3, 4, 5, 6)))
+    architecture = Architecture(**fields)
     model = RecurrentPredictor(architecture)
     state = _load_weights(base.with_suffix('.pt'))
     try:

@@ -52,7 +52,8 @@ def grid(archs: Iterable[str], windows_: Iterable[int], batches: Iterable[int],
 _EPISODES: dict[str, list] = {}
 
 
-def run_cell(cell: Cell, data: str, config: TrainConfig, folds: int) -> Row:
+def run_cell(cell: Cell, data: str, config: TrainConfig, folds: int, residual: bool = True,
+             max_test_windows: int = 0) -> Row:
     """Train and score one cell (in a worker process: one torch thread each)."""
     import torch
     torch.set_num_threads(1)
@@ -60,10 +61,13 @@ def run_cell(cell: Cell, data: str, config: TrainConfig, folds: int) -> Row:
         _EPISODES[data] = load_dataset(data)
     episodes = _EPISODES[data]
     split = fold_split(episodes, cell.window, cell.fold, folds)
-    architecture = Architecture(arch=cell.arch, window=cell.window)
+    architecture = Architecture(arch=cell.arch, window=cell.window, residual=residual)
     predictor, history = train(episodes, split.train, architecture,
                                replace(config, batch=cell.batch, seed=config.seed + cell.fold))
-    result = evaluate(predictor, episodes, split.test)
+    test = split.test
+    if max_test_windows and len(test) > max_test_windows:   # evenly spread over the fold
+        test = test[np.linspace(0, len(test) - 1, max_test_windows).round().astype(int)]
+    result = evaluate(predictor, episodes, test)
     return {'arch': cell.arch, 'window': cell.window, 'batch': cell.batch, 'fold': cell.fold,
             'mse': result.mse_scaled, 'rmse': result.rmse_scaled,
             'persistence_rmse': result.persistence_rmse_scaled,
@@ -73,7 +77,7 @@ def run_cell(cell: Cell, data: str, config: TrainConfig, folds: int) -> Row:
             'seconds': history.seconds}
 
 
-def _run(args: tuple[Cell, str, TrainConfig, int]) -> Row:
+def _run(args: tuple[Cell, str, TrainConfig, int, bool, int]) -> Row:
     return run_cell(*args)
 
 
@@ -91,7 +95,8 @@ def read_results(path: Path) -> list[Row]:
 
 
 def cross_validate(data: str | Path, cells: list[Cell], out: str | Path, config: TrainConfig, *,
-                   folds: int = 10, jobs: int = 1,
+                   folds: int = 10, jobs: int = 1, residual: bool = True,
+                   max_test_windows: int = 0,
                    progress: Callable[[Row], None] | None = None
                    ) -> list[Row]:
     """Run every cell not yet in out/results.csv; returns all rows."""
@@ -105,7 +110,7 @@ def cross_validate(data: str | Path, cells: list[Cell], out: str | Path, config:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         if new_file:
             writer.writeheader()
-        tasks = [(c, str(data), config, folds) for c in todo]
+        tasks = [(c, str(data), config, folds, residual, max_test_windows) for c in todo]
         if jobs <= 1:
             results: Iterable[Row] = map(_run, tasks)
         else:
@@ -203,7 +208,8 @@ def box_plots(rows: list[Row], path: Path) -> Path:
 
 def learning_curve(data: str | Path, arch_windows: list[tuple[str, int]], batch: int,
                    config: TrainConfig, fractions: Iterable[float], path: Path, *, fold: int = 0,
-                   folds: int = 10, progress: Callable[[str], None] | None = None) -> Path:
+                   folds: int = 10, residual: bool = True,
+                   progress: Callable[[str], None] | None = None) -> Path:
     """Figure 4: test RMSE against the fraction of the fold's training windows used."""
     import matplotlib
     matplotlib.use('Agg')
@@ -217,8 +223,9 @@ def learning_curve(data: str | Path, arch_windows: list[tuple[str, int]], batch:
         for fraction in fractions:
             n = max(1, int(round(fraction * len(split.train))))
             # The first n windows: the data a grower would have after that share of the time.
-            predictor, _ = train(episodes, split.train[:n], Architecture(arch=arch, window=window),
-                                 replace(config, batch=batch, max_train_windows=0))
+            predictor, _ = train(episodes, split.train[:n],
+                                 Architecture(arch=arch, window=window, residual=residual),
+                                 replace(config, batch=batch))
             rmse = evaluate(predictor, episodes, split.test).rmse_scaled
             xs.append(100 * fraction)
             ys.append(rmse)

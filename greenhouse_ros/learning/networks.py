@@ -32,11 +32,18 @@ class Architecture:
     """Units of the hidden linear layer."""
     dropout: float = 0.2
     n_outputs: int = 4
+    residual: bool = False
+    """Predict the change of y from the window's last row (adds no parameters). The paper's
+    network predicts y itself (False); a one-step change is far easier to learn."""
+    y_columns: tuple[int, ...] = (3, 4, 5, 6)
+    """Where y sits among the input features (u, y, d order), for `residual`."""
 
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
         require(self.window >= 1, 'window', self.window, '>= 1')
         require(0.0 <= self.dropout < 1.0, 'dropout', self.dropout, 'in [0, 1)')
+        require(len(self.y_columns) == self.n_outputs, 'y_columns', self.y_columns,
+                f'{self.n_outputs} feature indices')
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -63,7 +70,10 @@ class RecurrentPredictor(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         sequence, _ = self.recurrent(x)
-        return self.fc2(self.dropout(torch.relu(self.fc1(sequence[:, -1, :]))))
+        out = self.fc2(self.dropout(torch.relu(self.fc1(sequence[:, -1, :]))))
+        if self.architecture.residual:   # inputs and targets share the y scaling
+            out = out + x[:, -1, list(self.architecture.y_columns)]
+        return out
 
 
 def parameter_count(model: nn.Module) -> int:

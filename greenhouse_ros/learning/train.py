@@ -122,7 +122,10 @@ def fit_scalers(episodes: list[Episode], index: NDArray[np.int64], window: int
     for e, t in index:
         rows.update((int(e), r) for r in range(t - window + 1, t + 2))
     data = np.array([episodes[e].features()[r] for e, r in sorted(rows)])
-    return MinMaxScaler.fit(data), MinMaxScaler.fit(data[:, Y_COLUMNS])
+    features = MinMaxScaler.fit(data)
+    # Targets are scaled as the same quantities among the inputs, so that a residual network
+    # adds its change to the last input row.
+    return features, MinMaxScaler(features.low[Y_COLUMNS], features.high[Y_COLUMNS])
 
 
 @dataclass

@@ -186,3 +186,15 @@ def test_dataset_generation_resumes_without_duplicating_episodes(tmp_path):
     assert all(np.isfinite(e.features()).all() for e in episodes)
     with pytest.raises(ConfigError, match='a different dataset is already there'):
         generate_dataset(scenarios[:2], out)
+
+
+def test_residual_network_has_the_papers_parameters_and_starts_at_persistence():
+    paper = RecurrentPredictor(Architecture(window=6))
+    ours = RecurrentPredictor(Architecture(window=6, residual=True))
+    assert parameter_count(paper) == parameter_count(ours)
+    ours.load_state_dict(paper.state_dict())   # the same layout: weights move between them
+    with torch.no_grad():
+        for p in ours.fc2.parameters():
+            p.zero_()
+        x = torch.rand(3, 6, 11)
+        np.testing.assert_allclose(ours.eval()(x).numpy(), x[:, -1, 3:7].numpy())
