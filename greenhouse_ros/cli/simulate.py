@@ -7,6 +7,7 @@ from datetime import datetime
 from pathlib import Path
 import sys
 
+from greenhouse_ros.cli._interrupt import Interruptible
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import Controller
 from greenhouse_ros.errors import ConfigError
@@ -68,9 +69,13 @@ def _simulate_one(controller: Controller, weather: Weather, scenario: str, out: 
     from tqdm import tqdm
     out.mkdir(parents=True, exist_ok=True)
     with tqdm(total=len(weather), unit='step', desc=f'{controller.name} {scenario}',
-              file=sys.stderr, mininterval=0.5 if sys.stderr.isatty() else 15.0) as bar:
+              file=sys.stderr, mininterval=0.5 if sys.stderr.isatty() else 15.0) as bar, \
+            Interruptible() as interrupt:
+        def progress(k: int) -> None:
+            bar.update(1)
+            interrupt.check()
         trajectory = run_closed_loop(controller, weather, forecast_steps=args.horizon,
-                                     scenario=scenario, progress=lambda k: bar.update(1))
+                                     scenario=scenario, progress=progress)
     scores = score(trajectory)
     trajectory.write_csv(out / 'trajectory.csv')
     write_scores_json(scores, out / 'scores.json')

@@ -10,7 +10,6 @@ Figure 4: RMSE against the fraction of training data used.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 import csv
 from dataclasses import dataclass, replace
 import itertools
@@ -20,6 +19,7 @@ from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
+from greenhouse_ros.learning._parallel import parallel_map
 from greenhouse_ros.learning.dataset import load_dataset
 from greenhouse_ros.learning.networks import Architecture
 from greenhouse_ros.learning.train import evaluate, fold_split, train, TrainConfig
@@ -111,18 +111,11 @@ def cross_validate(data: str | Path, cells: list[Cell], out: str | Path, config:
         if new_file:
             writer.writeheader()
         tasks = [(c, str(data), config, folds, residual, max_test_windows) for c in todo]
-        if jobs <= 1:
-            results: Iterable[Row] = map(_run, tasks)
-        else:
-            pool = ProcessPoolExecutor(max_workers=jobs)
-            results = pool.map(_run, tasks)
-        for row in results:
+        for row in parallel_map(_run, tasks, jobs):
             writer.writerow(row)
             f.flush()
             if progress is not None:
                 progress(row)
-        if jobs > 1:
-            pool.shutdown()
     return read_results(path)
 
 

@@ -15,7 +15,6 @@ interrupted generation resumes without duplicating or truncating one.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from datetime import datetime, timedelta
 import json
@@ -30,6 +29,7 @@ from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import (ControlStatus, EconomicMPC, Measurement, MPCConfig,
                                     OutputBounds, VanHentenPrediction)
 from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.learning._parallel import parallel_map
 from greenhouse_ros.plant.plant import X0
 from greenhouse_ros.weather import load_weather, synthetic_weather, Weather
 
@@ -191,17 +191,10 @@ def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 
         stale.unlink()
     todo = [s for s in scenarios if not (episodes / f'{s.episode_id}.npz').exists()]
     done = []
-    if jobs <= 1:
-        for s in todo:
-            done.append(_generate_one((s, str(episodes))))
-            if progress:
-                progress(done[-1])
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for episode_id in pool.map(_generate_one, [(s, str(episodes)) for s in todo]):
-                done.append(episode_id)
-                if progress:
-                    progress(episode_id)
+    for episode_id in parallel_map(_generate_one, [(s, str(episodes)) for s in todo], jobs):
+        done.append(episode_id)
+        if progress:
+            progress(episode_id)
     return done
 
 

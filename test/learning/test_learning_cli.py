@@ -54,3 +54,36 @@ def test_crossval_writes_tables_and_figures_and_resumes(tiny_dataset, tmp_path):
     assert (out / 'results.csv').read_text().splitlines() == lines
     for name in ('table3.md', 'table4.md', 'figure3_boxplots.png'):
         assert (out / name).exists(), name
+
+
+def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path):
+    import signal
+    import time
+    out = tmp_path / 'data'
+    args = [EXE, 'dataset', '--weather', 'synthetic', '--days', '1', '--limit', '6', '--out',
+            str(out), '--jobs', '2']
+    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    episodes = out / 'episodes'
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and not list(episodes.glob('*[0-9].npz')):
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert time.monotonic() - t0 < 10, 'workers must stop at once, not finish their episodes'
+    kept = {p.name for p in episodes.glob('*.npz')}
+    assert kept and len(kept) < 6 and not any('partial' in name for name in kept)
+    resumed = run(*args[1:])
+    assert f'generated {6 - len(kept)} episodes' in resumed.stdout
+
+
+def test_ctrl_c_stops_simulate_even_inside_ipopt(tmp_path):
+    import signal
+    import time
+    process = subprocess.Popen([EXE, 'simulate', '--days', '5', '--out', str(tmp_path)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)   # well into the loop, where nearly all time is spent in IPOPT
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130 and 'interrupted' in stderr

@@ -1,0 +1,36 @@
+"""Parallel map for long jobs that Ctrl-C stops cleanly.
+
+Workers ignore SIGINT: CasADi turns an interrupt inside IPOPT into a failed solve, which the
+MPC would answer with a fallback and carry on, so an interrupted worker could finish and save
+a polluted episode. The parent alone takes the interrupt and terminates the workers; whatever
+they were computing is lost, never half-written.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+from typing import Callable, Iterable, Iterator, TypeVar
+
+T = TypeVar('T')
+R = TypeVar('R')
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def parallel_map(func: Callable[[T], R], tasks: Iterable[T], jobs: int) -> Iterator[R]:
+    """Results of func over tasks in order, with `jobs` worker processes (1: in-process)."""
+    if jobs <= 1:
+        yield from map(func, tasks)
+        return
+    pool = multiprocessing.get_context('fork').Pool(jobs, initializer=_ignore_sigint)
+    try:
+        yield from pool.imap(func, tasks)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
