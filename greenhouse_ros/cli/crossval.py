@@ -28,6 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'spread (0: all)')
     parser.add_argument('--learning-curve', action='store_true',
                         help='also Figure 4 for the best GRU and LSTM (5-95 %% of the data)')
+    parser.add_argument('--curve-batch', type=int, default=None,
+                        help="batch size of the learning curve (default: the best GRU's)")
     add_training_arguments(parser)
 
 
@@ -57,7 +59,7 @@ def main(args: argparse.Namespace) -> int:
     print('\nTable 4 (GRU vs LSTM, RMSE over folds)\n' + t4)
     if args.learning_curve:
         pairs = [(a, best(rows, a)[1]) for a in sorted({str(r['arch']) for r in rows})]
-        batch = best(rows, pairs[0][0])[0]
+        batch = args.curve_batch or best(rows, pairs[0][0])[0]
         learning_curve(args.data, pairs, batch, config,
                        [0.05, 0.15, 0.3, 0.45, 0.6, 0.75, 0.95],
                        args.out / 'figure4_learning_curve.png', residual=args.residual,

@@ -218,7 +218,7 @@ def learning_curve(data: str | Path, arch_windows: list[tuple[str, int]], batch:
             # The first n windows: the data a grower would have after that share of the time.
             predictor, _ = train(episodes, split.train[:n],
                                  Architecture(arch=arch, window=window, residual=residual),
-                                 replace(config, batch=batch))
+                                 replace(config, batch=batch, max_train_windows=0))
             rmse = evaluate(predictor, episodes, split.test).rmse_scaled
             xs.append(100 * fraction)
             ys.append(rmse)
