@@ -118,10 +118,10 @@ def _rows(episodes: list[Episode], index: NDArray[np.int64], window: int
 def fit_scalers(episodes: list[Episode], index: NDArray[np.int64], window: int
                 ) -> tuple[MinMaxScaler, MinMaxScaler]:
     """Scalers from the rows the training windows use (inputs and targets) and nothing else."""
-    rows: set[tuple[int, int]] = set()
+    used = [np.zeros(len(e.y), dtype=bool) for e in episodes]
     for e, t in index:
-        rows.update((int(e), r) for r in range(t - window + 1, t + 2))
-    data = np.array([episodes[e].features()[r] for e, r in sorted(rows)])
+        used[e][t - window + 1:t + 2] = True
+    data = np.vstack([e.features()[mask] for e, mask in zip(episodes, used) if mask.any()])
     features = MinMaxScaler.fit(data)
     # Targets are scaled as the same quantities among the inputs, so that a residual network
     # adds its change to the last input row.
