@@ -60,9 +60,8 @@ def main(args: argparse.Namespace) -> int:
     with tqdm(total=config.epochs * batches, unit='batch', file=sys.stderr,
               mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
         def progress(epoch: int, done: int, loss: float) -> None:
-            bar.n = epoch * batches + (done if done >= 0 else batches)
-            bar.set_postfix(epoch=epoch + 1, loss=f'{loss:.5f}')
-            bar.refresh()
+            bar.set_postfix(epoch=epoch + 1, loss=f'{loss:.5f}', refresh=False)
+            bar.update(epoch * batches + (done if done >= 0 else batches) - bar.n)
         predictor, history = train(episodes, split.train, architecture, config,
                                    progress=progress)
     result = evaluate(predictor, episodes, split.test)

@@ -8,6 +8,7 @@ they were computing is lost, never half-written.
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 import signal
 from typing import Callable, Iterable, Iterator, TypeVar
@@ -21,16 +22,23 @@ def _ignore_sigint() -> None:
 
 
 def parallel_map(func: Callable[[T], R], tasks: Iterable[T], jobs: int) -> Iterator[R]:
-    """Results of func over tasks in order, with `jobs` worker processes (1: in-process)."""
+    """Results of func over tasks in order, with `jobs` worker processes (1: in-process).
+
+    A worker that dies (e.g. killed for memory) raises BrokenProcessPool here instead of
+    leaving the caller waiting for its task forever.
+    """
     if jobs <= 1:
         yield from map(func, tasks)
         return
-    pool = multiprocessing.get_context('fork').Pool(jobs, initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint,
+                               mp_context=multiprocessing.get_context('fork'))
     try:
-        yield from pool.imap(func, tasks)
-        pool.close()
+        yield from pool.map(func, tasks)
     except BaseException:
-        pool.terminate()
+        workers = list(getattr(pool, '_processes', {}).values())   # no public way to stop them
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in workers:
+            worker.terminate()
         raise
     finally:
-        pool.join()
+        pool.shutdown(wait=True)
