@@ -20,7 +20,7 @@ from datetime import datetime, timedelta
 import json
 import os
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -210,9 +210,3 @@ def load_dataset(folder: str | Path) -> list[Episode]:
                 episodes.append(Episode(d=data['d'], u=data['u'], y=data['y']))
     return episodes
 
-
-def iter_windows(lengths: list[int], window: int) -> Iterator[tuple[int, int]]:
-    """(episode, t) for every window rows t-window+1..t whose target t+1 is in the episode."""
-    for e, length in enumerate(lengths):
-        for t in range(window - 1, length - 1):
-            yield e, t
