@@ -209,4 +209,3 @@ def load_dataset(folder: str | Path) -> list[Episode]:
             with np.load(path) as data:
                 episodes.append(Episode(d=data['d'], u=data['u'], y=data['y']))
     return episodes
-
