@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenhouse_ros.errors import require
+from greenhouse_ros.plant.plant import ACTUATOR_MAX
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
 
@@ -15,8 +16,8 @@ from greenhouse_ros.weather.weather import NIGHT_RADIATION
 class InputLimits:
     """Box and rate limits on u = [CO2 mg m-2 s-1, ventilation mm s-1, heating W m-2]."""
 
-    u_max: tuple[float, float, float] = (1.2, 7.5, 150.0)
-    """Upper bounds of u (the lower bounds are 0)."""
+    u_max: tuple[float, float, float] = tuple(float(v) for v in ACTUATOR_MAX)  # type: ignore
+    """Upper bounds of u (the lower bounds are 0); by default the actuators' range."""
     rate_fraction: float = 0.1
     """Largest change per 900 s step, as a fraction of u_max, including the first move."""
 

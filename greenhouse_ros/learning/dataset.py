@@ -31,7 +31,7 @@ from greenhouse_ros.control import (ControlStatus, EconomicMPC, Measurement, MPC
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning._parallel import parallel_map
 from greenhouse_ros.plant.plant import X0
-from greenhouse_ros.weather import load_weather, synthetic_weather, Weather
+from greenhouse_ros.weather import load_weather, NIGHT_RADIATION, synthetic_weather, Weather
 
 FEATURES = ('u_co2', 'u_vent', 'u_heat', 'y_dw', 'y_co2', 'y_temp', 'y_rh',
             'd_rad', 'd_co2', 'd_temp', 'd_hum')
@@ -137,7 +137,7 @@ class PerturbedController:
         if self.fraction > 0:
             limits = self.mpc.config.limits
             noisy = u + self.fraction * limits.upper * self.rng.standard_normal(3)
-            night = forecast[0, 0] < 10.0
+            night = forecast[0, 0] < NIGHT_RADIATION
             u = limits.project(noisy, measurement.u_applied, bool(night))
         return u, status
 
