@@ -92,7 +92,10 @@ class NMPCControllerConfig:
         require(self.model in MODELS, 'model', self.model, f'one of {", ".join(MODELS)}')
 
 
-MODELS = ('van_henten', 'rule')
+MODEL_OF_CONTROLLER = {'mpc': 'van_henten', 'rule': 'rule'}
+"""nmpc_controller's `model` for each controller name of the CLI (wiring.CONTROLLERS)."""
+CONTROLLER_OF_MODEL = {model: name for name, model in MODEL_OF_CONTROLLER.items()}
+MODELS = tuple(CONTROLLER_OF_MODEL)
 
 
 @dataclass(frozen=True)

@@ -22,12 +22,11 @@ from typing import Callable, Mapping
 from greenhouse_ros.bag import read_bag
 from greenhouse_ros.cli.simulate import add_weather_arguments
 from greenhouse_ros.errors import GreenhouseError
-from greenhouse_ros.graph_config import (MetricsRecorderConfig, NMPCControllerConfig,
-                                         WeatherReplayerConfig)
+from greenhouse_ros.graph_config import (MetricsRecorderConfig, MODEL_OF_CONTROLLER,
+                                         NMPCControllerConfig, WeatherReplayerConfig)
 from greenhouse_ros.scores import markdown_table, score, write_figures, write_scores_json
 from greenhouse_ros.wiring import make_weather, scenario_name
 
-CONTROLLER_MODELS = {'mpc': 'van_henten', 'rule': 'rule'}
 _DAY = re.compile(r'day (\d+(?:\.\d+)?) of')
 
 
@@ -36,7 +35,7 @@ class GraphError(GreenhouseError, RuntimeError):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--controller', choices=tuple(CONTROLLER_MODELS), default='mpc',
+    parser.add_argument('--controller', choices=tuple(MODEL_OF_CONTROLLER), default='mpc',
                         help='mpc: economic MPC on the van Henten model; rule: thermostat')
     add_weather_arguments(parser)
     parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
@@ -71,7 +70,7 @@ def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller
                                      days=float(args.days), seed=args.seed,
                                      horizon=args.horizon,
                                      real_time_factor=args.real_time_factor)
-    nmpc = NMPCControllerConfig(model=CONTROLLER_MODELS[args.controller], horizon=args.horizon)
+    nmpc = NMPCControllerConfig(model=MODEL_OF_CONTROLLER[args.controller], horizon=args.horizon)
     recorder = MetricsRecorderConfig(bag_path=str(bag), scenario=scenario,
                                      controller=controller, start=start)
     python = [sys.executable, '-m']

@@ -18,7 +18,7 @@ from greenhouse_ros.bag import contract
 from greenhouse_ros.bag.contract import Topic
 from greenhouse_ros.control import Measurement
 from greenhouse_ros.errors import ContractError
-from greenhouse_ros.graph_config import NMPCControllerConfig
+from greenhouse_ros.graph_config import CONTROLLER_OF_MODEL, NMPCControllerConfig
 from greenhouse_ros.nodes import _qos
 from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
 from greenhouse_ros.nodes._params import declare_config
@@ -33,7 +33,7 @@ class NMPCController(Node):
     def __init__(self, **node_options: Any) -> None:
         super().__init__('nmpc_controller', **node_options)
         self.config = c = declare_config(self, NMPCControllerConfig)
-        self.controller = make_controller('rule' if c.model == 'rule' else 'mpc',
+        self.controller = make_controller(CONTROLLER_OF_MODEL[c.model],
                                           horizon=c.horizon, max_wall_time_s=c.max_wall_time_s)
         self._inbox: dict[str, dict[int, np.ndarray]] = {t.name: {} for t in _INPUTS}
         self._decided: dict[int, tuple[Float64MultiArray, Float64MultiArray]] = {}
