@@ -20,6 +20,14 @@ pip_install() {
 }
 pip_install "$(grep -E '^torch==' requirements.txt)"
 pip_install -r requirements.txt
+# l4casadi compiles against the torch installed above, so it cannot be built in isolation;
+# cmake 4 needs the policy floor for its CMakeLists (../shared/ENVIRONMENT.md).
+if ! "$venv/bin/python" -c 'import l4casadi' 2>/dev/null; then
+  echo "install: building l4casadi against torch (about 30 s)" >&2
+  pip_install $(grep -v -E '^(#|l4casadi)' requirements-l4casadi.txt)
+  CMAKE_POLICY_VERSION_MINIMUM=3.5 pip_install --no-build-isolation \
+    "$(grep -E '^l4casadi==' requirements-l4casadi.txt)"
+fi
 if [ "${1:-}" = "--test" ]; then
   pip_install -r requirements-test.txt
 fi

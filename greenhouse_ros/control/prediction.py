@@ -19,6 +19,10 @@ from greenhouse_ros.plant.params import VanHentenParams
 from greenhouse_ros.plant.plant import casadi_step
 from greenhouse_ros.plant.van_henten import DEFAULT_PARAMS, state_from_output
 
+NETWORK_BACKENDS = ('casadi', 'l4casadi')
+"""How a neural prediction model puts its network into the NLP: written in CasADi symbols, or
+the PyTorch module through L4CasADi (learning.neural_prediction)."""
+
 
 @dataclass(frozen=True)
 class History:
@@ -58,6 +62,10 @@ class PredictionModel(Protocol):
         """CasADi Function (z, u, d) -> (z_next, y_next); takes numbers as well as symbols."""
         ...
 
+    def warnings(self, history: History, forecast: NDArray[np.float64]) -> list[str]:
+        """What in the history or the forecast (n, 4) the model cannot vouch for."""
+        ...
+
 
 class VanHentenPrediction:
     """The plant's own RK4 model as the MPC's prediction model (the paper's MPC baseline)."""
@@ -77,3 +85,6 @@ class VanHentenPrediction:
     @property
     def transition(self) -> ca.Function:
         return self._step
+
+    def warnings(self, history: History, forecast: NDArray[np.float64]) -> list[str]:
+        return []   # a physical model holds everywhere the simulator does

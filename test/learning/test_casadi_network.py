@@ -1,0 +1,109 @@
+"""The network in CasADi symbols is PyTorch's forward pass, for every cell and direction."""
+
+import casadi as ca
+import numpy as np
+import pytest
+import torch
+
+from greenhouse_ros.control.prediction import History
+from greenhouse_ros.learning.casadi_network import network_function
+from greenhouse_ros.learning.checkpoints import Predictor
+from greenhouse_ros.learning.default_models import load_default
+from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
+from greenhouse_ros.learning.neural_prediction import NeuralPrediction
+from greenhouse_ros.learning.scaling import MinMaxScaler
+
+
+def random_predictor(arch: str, bidirectional: bool, residual: bool, seed: int) -> Predictor:
+    torch.manual_seed(seed)
+    architecture = Architecture(arch=arch, window=5, layers=2, hidden=6, head=5,
+                                bidirectional=bidirectional, residual=residual)
+    model = RecurrentPredictor(architecture)
+    with torch.no_grad():   # weights well away from zero, so every gate matters
+        for parameter in model.parameters():
+            parameter.uniform_(-0.8, 0.8)
+        model.fc1.bias.uniform_(0.5, 1.0)   # a live ReLU head
+    rng = np.random.default_rng(seed)
+    low = rng.normal(size=11)
+    features = MinMaxScaler(low, low + rng.uniform(0.5, 3.0, size=11))
+    targets = MinMaxScaler(features.low[3:7], features.high[3:7])
+    return Predictor(model, features, targets)
+
+
+@pytest.mark.parametrize('arch', ['gru', 'lstm'])
+@pytest.mark.parametrize('bidirectional', [False, True])
+@pytest.mark.parametrize('residual', [False, True])
+def test_casadi_network_equals_pytorch_on_random_windows(arch, bidirectional, residual):
+    predictor = random_predictor(arch, bidirectional, residual, seed=3)
+    network = network_function(predictor)
+    rng = np.random.default_rng(1)
+    span = predictor.feature_scaler.high - predictor.feature_scaler.low
+    windows = predictor.feature_scaler.low + span * rng.uniform(-0.2, 1.2, size=(20, 5, 11))
+    model = predictor.model.double().eval()
+    with torch.no_grad():
+        scaled = torch.as_tensor(predictor.feature_scaler.transform(windows))
+        expected = predictor.target_scaler.inverse(model(scaled).numpy())
+    got = np.stack([np.asarray(network(w.T)).ravel() for w in windows])
+    assert np.max(np.abs(got - expected)) < 1e-6
+    assert np.std(expected, axis=0).min() > 1e-3   # the windows do move the outputs
+
+
+def test_casadi_network_is_differentiable_like_finite_differences():
+    predictor = random_predictor('lstm', True, False, seed=4)
+    network = network_function(predictor)
+    window = np.random.default_rng(2).uniform(size=(11, 5))
+    jacobian = np.asarray(ca.Function('j', [w := ca.MX.sym('w', 11, 5)],
+                                      [ca.jacobian(network(w), w)])(window))
+    step = 1e-6
+    bump = np.zeros((11, 5))
+    bump[4, 2] = step
+    column = (np.asarray(network(window + bump)) - np.asarray(network(window - bump))) / 2 / step
+    assert np.allclose(jacobian[:, 2 * 11 + 4], column.ravel(), atol=1e-6)
+
+
+def test_transition_steps_the_window_like_the_training_rollout():
+    """z steps like train.rollout_rmse builds windows: drop the oldest column, append the
+    current one with the predicted y."""
+    predictor = load_default('gru')
+    model = NeuralPrediction(predictor)
+    length = model.window
+    rng = np.random.default_rng(0)
+    low, high = predictor.feature_scaler.low, predictor.feature_scaler.high
+    columns = low[:, None] + (high - low)[:, None] * rng.uniform(size=(11, length + 1))
+    # History ending at time k = length - 1: y, d at 0..k and u(t-1) before each y(t).
+    history = History(y=columns[3:7, :length].T, d=columns[7:, :length].T,
+                      u=np.vstack([columns[:3, :1].T, columns[:3, :length - 1].T]))
+    z0 = model.initial_condition(history)
+    u_now, d_now = columns[:3, length - 1], columns[7:, length - 1]
+    z1, y1 = (np.asarray(v).ravel() for v in model.transition(z0, u_now, d_now))
+    window = columns[:, :length].T
+    assert np.allclose(y1, predictor.predict(window[None])[0], rtol=1e-5, atol=1e-4)
+    # The next window: the columns 1..k and then (u(k+1), predicted y(k+1), d(k+1)).
+    u_next, d_next = columns[:3, length], columns[7:, length]
+    _, y2 = model.transition(z1, u_next, d_next)
+    following = np.vstack([window[1:], np.r_[u_next, y1, d_next]])
+    assert np.allclose(np.asarray(y2).ravel(), predictor.predict(following[None])[0],
+                       rtol=1e-5, atol=1e-4)
+
+
+def test_short_history_is_padded_with_its_oldest_column():
+    model = NeuralPrediction(load_default('lstm'))
+    y, u, d = np.array([[10.0, 500, 18, 70]]), np.array([[0.5, 1.0, 40.0]]), \
+        np.array([[100.0, 7e-4, 5, 6e-3]])
+    columns = model.window_columns(History(y=y, u=u, d=d))
+    assert columns.shape == (11, model.window)
+    assert np.allclose(columns[:3, :-1], u.T)   # the applied input held before the start
+    assert np.allclose(columns[3:7], y.T) and np.allclose(columns[7:], d.T)
+
+
+def test_warnings_name_the_feature_outside_the_training_range():
+    model = NeuralPrediction(load_default('gru'))
+    history = History(y=np.array([[50.0, 600, 45.0, 70]]), u=np.zeros((1, 3)),
+                      d=np.array([[100.0, 7e-4, 5, 6e-3]]))
+    warnings = model.warnings(history, np.tile([100.0, 7e-4, 5, 6e-3], (24, 1)))
+    assert len(warnings) == 1 and warnings[0].startswith('y_temp=45 >'), warnings
+    forecast = np.tile([100.0, 7e-4, 5, 6e-3], (24, 1))
+    forecast[10, 2] = -30.0
+    history = History(y=np.array([[50.0, 600, 18.0, 70]]), u=np.zeros((1, 3)),
+                      d=np.array([[100.0, 7e-4, 5, 6e-3]]))
+    assert [w.split('=')[0] for w in model.warnings(history, forecast)] == ['d_temp']
