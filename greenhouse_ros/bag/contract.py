@@ -28,12 +28,14 @@ CLOCK_TOPIC = '/clock'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
-STATUS_FIELDS = ('solve_time_s', 'iterations', 'ok', 'fallback')
+STATUS_FIELDS = ('solve_time_s', 'iterations', 'ok', 'fallback', 'out_of_training_range')
 """Controller status: solve time [s], solver iterations, 1 if the controller's own decision,
-fallback code (FALLBACK_CODES)."""
-FALLBACK_CODES = {'': 0, 'previous_plan': 1, 'hold': 2}
-"""Codes of the status' fallback field: none, previous plan, held input. (A missed deadline in
-real-time mode shows in the bag as an applied control without a matching control.)"""
+fallback code (FALLBACK_CODES), 1 if the measured or forecast values the decision rests on lie
+outside the prediction network's training range (ControlStatus.warning)."""
+FALLBACK_CODES = {'': 0, 'previous_plan': 1, 'hold': 2, 'van_henten_mpc': 3, 'rule': 4}
+"""Codes of the status' fallback field: none, the controller's previous plan, held input, the
+van Henten MPC's decision, the thermostat's (the last two back up a neural MPC). A missed
+deadline in real-time mode shows in the bag as an applied control without a matching control."""
 METRIC_FIELDS = ('temp_violation_pct', 'hum_violation_pct', 'epi_hfl_m2', 'dry_matter_g_m2',
                  'heating_kwh_m2', 'co2_kg_m2', 'rejected_messages')
 """Running scores published by metrics_recorder (units in the names, SPEC §6)."""

@@ -35,6 +35,8 @@ class ControlStatus:
         iterations: solver iterations (0 for rule-based control).
         reason: solver return status or a short explanation.
         fallback: which fallback produced u when not ok ('' when ok).
+        warning: something the decision rests on that deserves a look, such as measured or
+            forecast values outside a network's training range ('' when none).
     """
 
     ok: bool
@@ -42,6 +44,7 @@ class ControlStatus:
     iterations: int = 0
     reason: str = ''
     fallback: str = ''
+    warning: str = ''
 
 
 class Controller(Protocol):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import time
-from typing import Any
+from typing import Any, cast, Protocol, runtime_checkable
 
 import casadi as ca
 import numpy as np
@@ -26,6 +26,13 @@ from greenhouse_ros.errors import require
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
 SUCCESS = ('Solve_Succeeded', 'Solved_To_Acceptable_Level')
+COLD_RTI_CALLS = 10
+"""Real-time iteration calls (of `sqp_iterations` QP steps each) when there is no warm start."""
+RTI_SUCCESS = SUCCESS + ('Maximum_Iterations_Exceeded', 'Search_Direction_Becomes_Too_Small')
+"""A real-time iteration stops after its QP steps by design, or when a step changes nothing:
+both are its normal outcomes."""
+SOLVERS = ('ipopt', 'rti')
+HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
 
 # Soft bounds: (name, output index, sense: +1 upper / -1 lower, normalising range).
 _SOFT_ROWS = (
@@ -36,6 +43,23 @@ _SOFT_ROWS = (
     ('rh_high', 3, +1, 35.0),      # %
 )
 _NS = len(_SOFT_ROWS)
+_QUIET_QP: dict[str, dict[str, Any]] = {
+    'qrqp': {'print_iter': False, 'print_header': False, 'print_info': False},
+    'osqp': {'osqp': {'verbose': False}},
+    'qpoases': {'printLevel': 'none'},
+    'highs': {'highs': {'output_flag': False}},
+    'daqp': {},
+}
+
+
+@runtime_checkable
+class WindowModel(Protocol):
+    """A prediction model that maps a window of feature columns (u, y, d; 11 rows, `window`
+    columns) to y one step ahead; the MPC can then lift only the outputs."""
+
+    window: int
+    network: ca.Function
+    y_scale: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -66,7 +90,23 @@ class MPCConfig:
     max_wall_time_s: float = 2.0
     """Time budget per solve [s]; beyond it the fallback acts."""
     hessian: str = 'exact'
-    """'exact' or 'limited-memory' (L-BFGS)."""
+    """'exact', 'limited-memory' (L-BFGS, IPOPT only) or 'gauss-newton' (the objective's
+    Hessian alone, plus `regularization`: no second derivatives of the model, which for a
+    network are most of the cost of an iteration)."""
+    solver: str = 'ipopt'
+    """'ipopt' (interior point, solved to `tol`) or 'rti' (real-time iteration: CasADi's
+    sqpmethod taking `sqp_iterations` QP steps from the shifted previous solution)."""
+    sqp_iterations: int = 1
+    """QP steps per sample of the real-time iteration (more when it starts cold)."""
+    line_search_steps: int = 3
+    """Real-time iteration: backtracking steps of the line search (0: every QP step whole)."""
+    qp_solver: str = 'qrqp'
+    """QP solver of the real-time iteration (one that ships with CasADi)."""
+    regularization: float = 1e-3
+    """Gauss-Newton: weight added to the Hessian's diagonal for inputs and lifted states (a
+    Levenberg-Marquardt damping of the step; the optimum does not change)."""
+    parallel_threads: int = 1
+    """Threads that evaluate the horizon's stages of a lifted network model at once."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',
@@ -80,8 +120,15 @@ class MPCConfig:
         require(self.tol > 0, 'tol', self.tol, '> 0')
         require(self.max_iter >= 0, 'max_iter', self.max_iter, '>= 0')
         require(self.max_wall_time_s > 0, 'max_wall_time_s', self.max_wall_time_s, '> 0')
-        require(self.hessian in ('exact', 'limited-memory'), 'hessian', self.hessian,
-                "'exact' or 'limited-memory'")
+        require(self.hessian in HESSIANS, 'hessian', self.hessian, f'one of {HESSIANS}')
+        require(self.solver in SOLVERS, 'solver', self.solver, f'one of {SOLVERS}')
+        require(not (self.solver == 'rti' and self.hessian == 'limited-memory'), 'hessian',
+                self.hessian, "'exact' or 'gauss-newton' with solver='rti'")
+        require(isinstance(self.sqp_iterations, int) and self.sqp_iterations >= 1,
+                'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
+        require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')
+        require(isinstance(self.parallel_threads, int) and self.parallel_threads >= 1,
+                'parallel_threads', self.parallel_threads, 'an integer >= 1')
 
 
 class EconomicMPC:
@@ -90,8 +137,8 @@ class EconomicMPC:
     def __init__(self, prediction: PredictionModel, config: MPCConfig = MPCConfig()):
         self.prediction = prediction
         self.config = config
-        self.name = 'mpc' if prediction.name == 'van_henten' else prediction.name
-        self.name += str(config.horizon)
+        self.name = ('mpc' if prediction.name == 'van_henten' else prediction.name) + \
+            str(config.horizon)   # as wiring.controller_name
         self._u_max = config.limits.upper
         self._z_scale = np.asarray(prediction.z_scale, dtype=float)
         self._rollout = prediction.transition.mapaccum('rollout', config.horizon)
@@ -100,21 +147,33 @@ class EconomicMPC:
 
     # ---- set-up: the NLP is built once; each solve changes only parameters and bounds ----
     def _build(self) -> None:
-        c, n, nz = self.config, self.config.horizon, self._z_scale.size
+        c, n = self.config, self.config.horizon
         multiple = c.shooting == 'multiple'
+        # A window model's state is a shift register of known numbers, planned inputs and
+        # predicted outputs: lifting only the outputs keeps the NLP small (4 per stage).
+        self._lift_outputs = multiple and isinstance(self.prediction, WindowModel)
+        lifted_scale = (np.asarray(cast(WindowModel, self.prediction).y_scale, dtype=float)
+                        if self._lift_outputs else self._z_scale)
+        self._lifted_scale = lifted_scale
+        nl = lifted_scale.size if multiple else 0
         w = ca.MX.sym('w', 3, n)
-        zs = ca.MX.sym('z', nz, n) if multiple else ca.MX(nz, 0)
+        zs = ca.MX.sym('z', nl, n)
         s = ca.MX.sym('s', _NS, n)
-        z0 = ca.MX.sym('z0', nz)
+        z0 = ca.MX.sym('z0', self._z_scale.size)
         d = ca.MX.sym('d', 4, n)
         y1_now = ca.MX.sym('y1_now')
         u = ca.diag(ca.DM(self._u_max)) @ w
-        scale_z = ca.DM(self._z_scale)
-        if multiple:
-            z = ca.diag(scale_z) @ zs
-            z_start = ca.horzcat(z0, z[:, :-1])
-            z_next, y = self.prediction.transition.map(n)(z_start, u, d)
-            defects = [ca.vec((z_next - z) / ca.repmat(scale_z, 1, n))]
+        scale_l = ca.DM(lifted_scale)
+        lifted = ca.diag(scale_l) @ zs
+        y_next_sym = ca.MX.sym('y_next', 4, n if self._lift_outputs else 0)
+        if self._lift_outputs:
+            y = lifted
+            windows = self._windows(z0, u, y, d)
+            defects = [ca.vec((y_next_sym - y) / ca.repmat(scale_l, 1, n))]
+        elif multiple:
+            z_start = ca.horzcat(z0, lifted[:, :-1])
+            z_next, y = self._map(self.prediction.transition)(z_start, u, d)
+            defects = [ca.vec((z_next - lifted) / ca.repmat(scale_l, 1, n))]
         else:
             _, y = self._rollout(z0, u, d)
             defects = []
@@ -125,24 +184,101 @@ class EconomicMPC:
         soft = ca.vertcat(*[sense * y[row, :] / rng - s[i, :]
                             for i, (_, row, sense, rng) in enumerate(_SOFT_ROWS)])
         moves = ca.horzcat(w[:, 0], w[:, 1:] - w[:, :-1])   # the first move is against u_prev
-        nlp: dict[str, Any] = {
-            'x': ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s)),
-            'f': (cost + penalty) / scale,
-            'g': ca.vertcat(ca.vec(moves), *defects, ca.vec(soft)),
-            'p': ca.vertcat(z0, ca.vec(d), y1_now)}
-        options: dict[str, Any] = {
-            'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes',
-            'ipopt.tol': c.tol, 'ipopt.acceptable_tol': max(1e-4, 10 * c.tol),
-            'ipopt.max_iter': c.max_iter, 'ipopt.max_wall_time': c.max_wall_time_s,
-            'ipopt.linear_solver': 'mumps', 'ipopt.hessian_approximation': c.hessian,
-            'ipopt.warm_start_init_point': 'yes', 'ipopt.mu_init': 1e-3,
-            'error_on_fail': False, 'expand': c.expand,
+        x = ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s))
+        p = ca.vertcat(z0, ca.vec(d), y1_now)
+        g = ca.vertcat(ca.vec(moves), *defects, ca.vec(soft))
+        f = (cost + penalty) / scale
+        options: dict[str, Any] = {'print_time': False, 'error_on_fail': False,
+                                   'expand': c.expand}
+        if self._lift_outputs:
+            g, derivatives = self._lifted_constraints(x, p, f, g, y_next_sym, windows)
+            wanted = ('jac_g', 'grad_f') if c.solver == 'ipopt' else ('jac_fg',)
+            options.update({key: derivatives[key] for key in wanted})
+        nlp: dict[str, Any] = {'x': x, 'f': f, 'g': g, 'p': p}
+        if c.hessian == 'gauss-newton':
+            options['hess_lag'] = self._gauss_newton_hessian(x, p, f, g, 3 * n + nl * n)
+        if c.solver == 'ipopt':
+            options.update({
+                'ipopt.print_level': 0, 'ipopt.sb': 'yes',
+                'ipopt.tol': c.tol, 'ipopt.acceptable_tol': max(1e-4, 10 * c.tol),
+                'ipopt.max_iter': c.max_iter, 'ipopt.max_wall_time': c.max_wall_time_s,
+                'ipopt.linear_solver': 'mumps', 'ipopt.warm_start_init_point': 'yes',
+                'ipopt.mu_init': 1e-3,
+                'ipopt.hessian_approximation': ('limited-memory' if c.hessian == 'limited-memory'
+                                                else 'exact')})
+        else:
+            options.update({
+                'qpsol': c.qp_solver, 'max_iter': c.sqp_iterations, 'tol_pr': c.tol,
+                'tol_du': c.tol, 'print_header': False, 'print_iteration': False,
+                'print_status': False, 'hessian_approximation': 'exact',
+                'max_iter_ls': c.line_search_steps,
+                'qpsol_options': {'error_on_fail': False, **_QUIET_QP.get(c.qp_solver, {})}})
+            if c.hessian == 'exact':
+                options['convexify_strategy'] = 'regularize'
+        self._solver = ca.nlpsol('economic_mpc', 'ipopt' if c.solver == 'ipopt' else
+                                 'sqpmethod', nlp, options)
+        self._blocks = {'w': (0, 3), 'z': (3 * n, nl), 's': (3 * n + nl * n, _NS)}
+        self._g_blocks = {'moves': (0, 3), 'defects': (3 * n, nl),
+                          'soft': (3 * n + nl * n, _NS)}
+
+    def _map(self, function: ca.Function) -> ca.Function:
+        threads = self.config.parallel_threads
+        if threads > 1:
+            return function.map(self.config.horizon, 'thread', threads)
+        return function.map(self.config.horizon)
+
+    def _windows(self, z0: ca.MX, u: ca.MX, y: ca.MX, d: ca.MX) -> ca.MX:
+        """The network's N input windows side by side (11, L N): each ends at k+j with the
+        planned u(k+j), y(k+j) (measured for j = 0, else lifted) and the forecast d(k+j)."""
+        model, n = cast(WindowModel, self.prediction), self.config.horizon
+        length, n_past = model.window, 11 * (model.window - 1)
+        past = ca.reshape(z0[:n_past], 11, length - 1)
+        y_now_to_last = ca.horzcat(z0[n_past:], y[:, :-1])   # y(k..k+N-1)
+        columns = ca.horzcat(past, ca.vertcat(u, y_now_to_last, d))
+        return ca.horzcat(*[columns[:, j:j + length] for j in range(n)])
+
+    def _lifted_constraints(self, x: ca.MX, p: ca.MX, f: ca.MX, g_of_y_next: ca.MX,
+                            y_next: ca.MX, windows: ca.MX) -> tuple[ca.MX, dict[str, Any]]:
+        """Constraints with the network outputs in place, and their Jacobian by the chain rule.
+
+        Neighbouring windows share most of their entries, so CasADi's own sparse AD would
+        need one sweep through all N networks per output row. Composed by hand, the Jacobian
+        costs one block-diagonal Jacobian of the N independent networks: the constraints are
+        linear in the network outputs and the windows are linear in x.
+        """
+        network = self._map(cast(WindowModel, self.prediction).network)
+        w_in = ca.MX.sym('windows', windows.shape[0], windows.shape[1])
+        network_jacobian = ca.Function('network_jacobian', [w_in],
+                                       [ca.jacobian(ca.vec(network(w_in)), ca.vec(w_in))])
+        outputs = network(windows)
+        constraints = ca.Function('constraints', [x, p, y_next], [g_of_y_next])
+        g = constraints(x, p, outputs)
+        d_g_x = ca.jacobian(g_of_y_next, x)              # linear in x: numbers, moves, slacks
+        d_g_y_next = ca.jacobian(g_of_y_next, ca.vec(y_next))
+        d_windows_x = ca.jacobian(ca.vec(windows), x)
+        jacobian = ca.substitute(d_g_x, y_next, outputs) + \
+            d_g_y_next @ network_jacobian(windows) @ d_windows_x
+        grad_f = ca.gradient(f, x)
+        return g, {
+            'jac_g': ca.Function('nlp_jac_g', [x, p], [g, jacobian], ['x', 'p'],
+                                 ['g', 'jac_g_x']),
+            'grad_f': ca.Function('nlp_grad_f', [x, p], [f, grad_f], ['x', 'p'],
+                                  ['f', 'grad_f_x']),
+            'jac_fg': ca.Function('nlp_jac_fg', [x, p], [f, grad_f, g, jacobian], ['x', 'p'],
+                                  ['f', 'grad_f_x', 'g', 'jac_g_x']),
         }
-        self._solver = ca.nlpsol('economic_mpc', 'ipopt', nlp, options)
-        self._blocks = {'w': (0, 3), 'z': (3 * n, nz if multiple else 0),
-                        's': (3 * n + (nz * n if multiple else 0), _NS)}
-        self._g_blocks = {'moves': (0, 3), 'defects': (3 * n, nz if multiple else 0),
-                          'soft': (3 * n + (nz * n if multiple else 0), _NS)}
+
+    def _gauss_newton_hessian(self, x: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX,
+                              n_regularized: int) -> ca.Function:
+        """The objective's Hessian (the quadratic slack penalty) plus a diagonal damping of
+        inputs and lifted states; the model's curvature is left out."""
+        hessian, _ = ca.hessian(f, x)
+        damping = np.r_[np.full(n_regularized, self.config.regularization),
+                        np.zeros(x.numel() - n_regularized)]
+        lam_f, lam_g = ca.MX.sym('lam_f'), ca.MX.sym('lam_g', g.numel())
+        value = ca.triu(lam_f * hessian + ca.diag(ca.DM(damping)))
+        return ca.Function('gauss_newton_hessian', [x, p, lam_f, lam_g], [value],
+                           ['x', 'p', 'lam_f', 'lam_g'], ['triu_hess_gamma_x_x'])
 
     def reset(self) -> None:
         """Forget the warm start and the history (a new season)."""
@@ -165,23 +301,27 @@ class EconomicMPC:
         d_fc = d_fc[:n]
         night = d_fc[:, 0] < NIGHT_RADIATION
         self._remember(measurement, d_fc[0])
+        history = self._history_arrays()
+        warning = '; '.join(self.prediction.warnings(history, d_fc))
         try:
-            z0 = np.asarray(self.prediction.initial_condition(self._history_arrays()), float)
+            z0 = np.asarray(self.prediction.initial_condition(history), float)
             if not np.all(np.isfinite(z0)):
                 raise _SolveFailed('non-finite initial condition', 0)
-            solution = self._solver(**self._arguments(z0, d_fc, measurement.y, u_prev, night))
-            stats = self._solver.stats()
-            reason = str(stats.get('return_status', 'unknown'))
-            iterations = int(stats.get('iter_count', 0))
+            solution, reason, iterations = self._solve(
+                self._arguments(z0, d_fc, measurement.y, u_prev, night))
             x_opt = np.asarray(solution['x'], dtype=float).ravel()
-            if reason not in SUCCESS:
+            if reason not in (SUCCESS if self.config.solver == 'ipopt' else RTI_SUCCESS):
                 raise _SolveFailed(reason, iterations)
             if not np.all(np.isfinite(x_opt)):
                 raise _SolveFailed('non-finite solution', iterations)
+            if time.perf_counter() - t0 > self.config.max_wall_time_s:
+                raise _SolveFailed(f'time budget {self.config.max_wall_time_s:g} s exceeded',
+                                   iterations)
         except _SolveFailed as failure:
-            return self._fallback(u_prev, night[0], failure.reason, failure.iterations, t0)
+            return self._fallback(u_prev, night[0], failure.reason, failure.iterations, t0,
+                                  warning)
         except (RuntimeError, ValueError, ArithmeticError) as error:   # CasADi, model errors
-            return self._fallback(u_prev, night[0], f'error: {error}', 0, t0)
+            return self._fallback(u_prev, night[0], f'error: {error}', 0, t0, warning)
 
         self._x_opt = x_opt
         self._lam_x = np.asarray(solution['lam_x'], dtype=float).ravel()
@@ -189,7 +329,24 @@ class EconomicMPC:
         self._plan = self._columns(x_opt, *self._blocks['w']) * self._u_max[:, None]
         # The solver meets the bounds to its tolerance; projecting makes them exact.
         u = self.config.limits.project(self._plan[:, 0], u_prev, bool(night[0]))
-        return u, ControlStatus(True, time.perf_counter() - t0, iterations, reason)
+        return u, ControlStatus(True, time.perf_counter() - t0, iterations, reason,
+                                warning=warning)
+
+    def _solve(self, arguments: dict[str, NDArray]) -> tuple[dict[str, Any], str, int]:
+        """One solver call; a real-time iteration without a warm start iterates further
+        (its own solution as the next start) until converged or COLD_RTI_CALLS calls."""
+        calls = COLD_RTI_CALLS if self.config.solver == 'rti' and self._x_opt is None else 1
+        iterations = 0
+        for _ in range(calls):
+            solution = self._solver(**arguments)
+            stats = self._solver.stats()
+            reason = str(stats.get('return_status', 'unknown'))
+            iterations += int(stats.get('iter_count', 0))
+            if reason != 'Maximum_Iterations_Exceeded':
+                break
+            arguments = {**arguments, 'x0': solution['x'], 'lam_x0': solution['lam_x'],
+                         'lam_g0': solution['lam_g']}
+        return solution, reason, iterations
 
     def _remember(self, measurement: Measurement, d_now: NDArray[np.float64]) -> None:
         self._history.append((np.asarray(measurement.y, float),
@@ -250,13 +407,14 @@ class EconomicMPC:
         w = np.tile(w_prev[:, None], (1, n))
         parts = [w.T.ravel()]
         if self._blocks['z'][1]:   # states along the held input, so the defects start at zero
-            z, _ = self._rollout(z0, w * self._u_max[:, None], d_fc.T)
-            parts.append((np.asarray(z) / self._z_scale[:, None]).T.ravel())
+            z, y = self._rollout(z0, w * self._u_max[:, None], d_fc.T)
+            lifted = np.asarray(y if self._lift_outputs else z)
+            parts.append((lifted / self._lifted_scale[:, None]).T.ravel())
         parts.append(np.zeros(_NS * n))
         return np.concatenate(parts)
 
     def _fallback(self, u_prev: NDArray, night: bool, reason: str, iterations: int,
-                  t0: float) -> tuple[NDArray[np.float64], ControlStatus]:
+                  t0: float, warning: str = '') -> tuple[NDArray[np.float64], ControlStatus]:
         """Next move of the previous plan if there is one, else hold the applied input."""
         if self._plan is not None and self._plan.shape[1] > 1:
             self._plan = np.hstack([self._plan[:, 1:], self._plan[:, -1:]])
@@ -265,7 +423,8 @@ class EconomicMPC:
             u, source = u_prev, 'hold'
         self._x_opt = self._lam_x = self._lam_g = None   # the next solve starts cold
         u = self.config.limits.project(u, u_prev, bool(night))
-        return u, ControlStatus(False, time.perf_counter() - t0, iterations, reason, source)
+        return u, ControlStatus(False, time.perf_counter() - t0, iterations, reason, source,
+                                warning)
 
 
 class _SolveFailed(Exception):

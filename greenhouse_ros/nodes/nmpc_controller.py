@@ -23,7 +23,7 @@ from greenhouse_ros.nodes import _qos
 from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
-from greenhouse_ros.wiring import make_controller
+from greenhouse_ros.wiring import make_controller, NEURAL
 
 _INPUTS = (contract.MEASUREMENT, contract.FORECAST, contract.APPLIED_CONTROL)
 
@@ -33,11 +33,13 @@ class NMPCController(Node):
     def __init__(self, **node_options: Any) -> None:
         super().__init__('nmpc_controller', **node_options)
         self.config = c = declare_config(self, NMPCControllerConfig)
-        self.controller = make_controller(CONTROLLER_OF_MODEL[c.model],
-                                          horizon=c.horizon, max_wall_time_s=c.max_wall_time_s)
+        self.controller = make_controller(CONTROLLER_OF_MODEL[c.model], horizon=c.horizon,
+                                          max_wall_time_s=c.max_wall_time_s,
+                                          backend=c.backend, checkpoint=c.checkpoint)
         self._inbox: dict[str, dict[int, np.ndarray]] = {t.name: {} for t in _INPUTS}
         self._decided: dict[int, tuple[Float64MultiArray, Float64MultiArray]] = {}
         self.rejections = Rejections(self.get_logger())
+        self._last_warning = ''
         self._control_pub = self.create_publisher(Float64MultiArray, contract.CONTROL.name,
                                                   _qos.STREAM)
         self._status_pub = self.create_publisher(
@@ -45,7 +47,9 @@ class NMPCController(Node):
         for topic in _INPUTS:
             self.create_subscription(Float64MultiArray, topic.name, self._callback(topic),
                                      _qos.STREAM)
-        self.get_logger().info(f'{self.controller.name}: model {c.model}, horizon {c.horizon}')
+        backend = f', backend {c.backend}' if c.model in NEURAL else ''
+        self.get_logger().info(f'{self.controller.name}: model {c.model}, horizon {c.horizon}'
+                               f'{backend}')
 
     def _callback(self, topic: Topic) -> Callable[[Float64MultiArray], None]:
         return lambda msg: self._on_input(topic, msg)
@@ -76,11 +80,15 @@ class NMPCController(Node):
         fallback = contract.FALLBACK_CODES.get(status.fallback, 0)
         outputs = (to_msg(contract.CONTROL, k, u),
                    to_msg(contract.CONTROLLER_STATUS, k, [status.solve_time_s, status.iterations,
-                                                          float(status.ok), fallback]))
+                                                          float(status.ok), fallback,
+                                                          float(bool(status.warning))]))
         self._control_pub.publish(outputs[0])
         self._status_pub.publish(outputs[1])
         if not status.ok:
             self.get_logger().warn(f'step {k}: {status.reason}; fallback {status.fallback}')
+        if status.warning and status.warning != self._last_warning:   # once per new warning
+            self.get_logger().warn(f'step {k}: outside the training range: {status.warning}')
+        self._last_warning = status.warning
         self._decided = {k: outputs}   # only the latest answer can be asked for again
         for box in self._inbox.values():
             for old in [s for s in box if s < k]:
