@@ -17,12 +17,13 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/config/scenarios', glob('config/scenarios/*.yaml')),
         (f'share/{PACKAGE}/launch', glob('launch/*.py')),
     ],
     python_requires='>=3.10',
     # Pinned versions live in requirements.txt (installed by tools/install.sh); these are the
     # names only, so colcon on a full ROS 2 install resolves them from the system.
-    install_requires=['numpy', 'casadi', 'matplotlib', 'tqdm'],
+    install_requires=['numpy', 'casadi', 'matplotlib', 'tqdm', 'PyYAML'],
     zip_safe=True,
     maintainer='greenhouse_ros maintainers',
     maintainer_email='maintainers@greenhouse-ros.invalid',

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, fields
 from datetime import datetime
 from typing import Any
 
+from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.plant.plant import X0
 
@@ -82,17 +83,24 @@ class PlantSimConfig:
 class NMPCControllerConfig:
     """nmpc_controller: the MPC (or the rule-based baseline) behind the control topic."""
 
-    model: str = _param('van_henten', "prediction model: 'van_henten' (the MPC baseline) or "
-                                      "'rule' (the thermostat, no prediction)")
+    model: str = _param('van_henten', "prediction model: 'van_henten' (the MPC baseline), "
+                                      "'gru' or 'lstm' (the neural MPC) or 'rule' (the "
+                                      'thermostat, no prediction)')
     horizon: int = _param(24, 'prediction horizon [steps of 900 s]', (1, 96))
     max_wall_time_s: float = _param(2.0, 'time budget per solve [s]', (0.01, 600.0))
+    backend: str = _param('casadi', "network inside the NLP: 'casadi' (CasADi symbols) or "
+                                    "'l4casadi' (the PyTorch module via L4CasADi)")
+    checkpoint: str = _param('', 'gru/lstm checkpoint path without suffix; empty: the shipped '
+                                 'model')
 
     def __post_init__(self) -> None:
         _check_ranges(self)
         require(self.model in MODELS, 'model', self.model, f'one of {", ".join(MODELS)}')
+        require(self.backend in NETWORK_BACKENDS, 'backend', self.backend,
+                f'one of {", ".join(NETWORK_BACKENDS)}')
 
 
-MODEL_OF_CONTROLLER = {'mpc': 'van_henten', 'rule': 'rule'}
+MODEL_OF_CONTROLLER = {'mpc': 'van_henten', 'gru': 'gru', 'lstm': 'lstm', 'rule': 'rule'}
 """nmpc_controller's `model` for each controller name of the CLI (wiring.CONTROLLERS)."""
 CONTROLLER_OF_MODEL = {model: name for name, model in MODEL_OF_CONTROLLER.items()}
 MODELS = tuple(CONTROLLER_OF_MODEL)

@@ -5,17 +5,29 @@ The core stages never choose their collaborators; this module (and only it) does
 
 from __future__ import annotations
 
+from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
 
 from greenhouse_ros.control import (EconomicMPC, MPCConfig, RuleBasedController,
                                     VanHentenPrediction)
 from greenhouse_ros.control.base import Controller
+from greenhouse_ros.control.constraints import OutputBounds
+from greenhouse_ros.control.fallback import FallbackChain
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.weather import DEFAULT_START, load_weather, synthetic_weather, Weather
 
-CONTROLLERS = ('mpc', 'rule')
-"""Controller names of the CLI and the nodes."""
+CONTROLLERS = ('mpc', 'gru', 'lstm', 'rule')
+"""Controller names of the CLI and the nodes: the van Henten MPC, the neural MPCs with the
+shipped (or a given) GRU / LSTM checkpoint, and the thermostat."""
+NEURAL = ('gru', 'lstm')
+NEURAL_MPC = MPCConfig(
+    solver='rti', hessian='gauss-newton', qp_solver='highs', regularization=0.1,
+    sqp_iterations=1, line_search_steps=3, parallel_threads=2, expand=False, tol=1e-4,
+    # Backed-off bounds: the network's temperature and humidity errors over a horizon are
+    # of order 1-2 °C and 2 % (models/MODEL_CARD.md); the plant is scored on the true ones.
+    bounds=OutputBounds(night_temp_c=(11.5, 15.0), day_temp_c=(16.5, 20.0), rh_max_pct=82.0))
+"""The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
 
 
 def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
@@ -26,14 +38,41 @@ def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
     return load_weather(Path(source), start=start, days=days)
 
 
-def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0) -> Controller:
-    """A controller by name: 'mpc' (van Henten economic MPC) or 'rule' (thermostat)."""
+def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0,
+                    backend: str = 'casadi', checkpoint: str = '',
+                    mpc_config: MPCConfig | None = None) -> Controller:
+    """A controller by name (CONTROLLERS).
+
+    Neural ones ('gru', 'lstm') predict with `checkpoint` (a path without suffix; default the
+    shipped model) through `backend` ('casadi' or 'l4casadi'), solve with `mpc_config`
+    (default NEURAL_MPC) and fall back to the van Henten MPC, then the thermostat.
+    """
     if name == 'mpc':
         return EconomicMPC(VanHentenPrediction(),
                            MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s))
     if name == 'rule':
         return RuleBasedController()
+    if name in NEURAL:
+        # Imported here: torch takes seconds to load, and only neural controllers need it.
+        from greenhouse_ros.learning.checkpoints import load_checkpoint
+        from greenhouse_ros.learning.default_models import load_default
+        from greenhouse_ros.learning.neural_prediction import NeuralPrediction
+        predictor = load_checkpoint(checkpoint) if checkpoint else load_default(name)
+        if predictor.architecture.arch != name:
+            raise ConfigError(f'checkpoint={checkpoint!r}: holds a '
+                              f'{predictor.architecture.arch}, not a {name}')
+        config = replace(mpc_config or NEURAL_MPC, horizon=horizon,
+                         max_wall_time_s=max_wall_time_s)
+        neural = EconomicMPC(NeuralPrediction(predictor, backend=backend), config)
+        backups = [make_controller('mpc', horizon=horizon, max_wall_time_s=max_wall_time_s),
+                   RuleBasedController()]
+        return FallbackChain(neural, backups, ('van_henten_mpc', 'rule'))
     raise ConfigError(f'controller={name!r}: expected one of {", ".join(CONTROLLERS)}')
+
+
+def controller_name(name: str, horizon: int) -> str:
+    """The display name a controller reports: 'mpc24', 'gru12', 'rule' (as EconomicMPC.name)."""
+    return 'rule' if name == 'rule' else f'{name}{horizon}'
 
 
 def scenario_name(weather: Weather) -> str:

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from greenhouse_ros import __version__
-from greenhouse_ros.cli import crossval, dataset, replay, run, score, simulate, train
+from greenhouse_ros.cli import bench, crossval, dataset, replay, run, score, simulate, train
 from greenhouse_ros.errors import GreenhouseError
 
 SUBCOMMANDS = {
@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     'dataset': (dataset, 'generate training data from closed-loop MPC runs over weather'),
     'train': (train, 'train one BiGRU/BiLSTM predictor and score it on held-out data'),
     'crossval': (crossval, "10-fold cross-validation over the paper's grid, tables, figures"),
+    'bench': (bench, "the paper's Table 5: every controller and horizon on the same scenarios"),
 }
 
 

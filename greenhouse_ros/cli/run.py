@@ -20,12 +20,13 @@ import time
 from typing import Callable, Mapping
 
 from greenhouse_ros.bag import read_bag
-from greenhouse_ros.cli.simulate import add_weather_arguments
+from greenhouse_ros.cli.simulate import (add_controller_arguments, add_weather_arguments,
+                                         CONTROLLER_HELP)
 from greenhouse_ros.errors import GreenhouseError
 from greenhouse_ros.graph_config import (MetricsRecorderConfig, MODEL_OF_CONTROLLER,
                                          NMPCControllerConfig, WeatherReplayerConfig)
 from greenhouse_ros.scores import markdown_table, score, write_figures, write_scores_json
-from greenhouse_ros.wiring import make_weather, scenario_name
+from greenhouse_ros.wiring import controller_name, make_weather, scenario_name
 
 _DAY = re.compile(r'day (\d+(?:\.\d+)?) of')
 
@@ -36,9 +37,9 @@ class GraphError(GreenhouseError, RuntimeError):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--controller', choices=tuple(MODEL_OF_CONTROLLER), default='mpc',
-                        help='mpc: economic MPC on the van Henten model; rule: thermostat')
+                        help=CONTROLLER_HELP)
     add_weather_arguments(parser)
-    parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
+    add_controller_arguments(parser)
     parser.add_argument('--out', type=Path, default=None,
                         help='output folder (default bags/<controller>-<wall time>)')
     parser.add_argument('--real-time-factor', type=float, default=0.0,
@@ -70,7 +71,8 @@ def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller
                                      days=float(args.days), seed=args.seed,
                                      horizon=args.horizon,
                                      real_time_factor=args.real_time_factor)
-    nmpc = NMPCControllerConfig(model=MODEL_OF_CONTROLLER[args.controller], horizon=args.horizon)
+    nmpc = NMPCControllerConfig(model=MODEL_OF_CONTROLLER[args.controller], horizon=args.horizon,
+                                backend=args.backend, checkpoint=args.checkpoint)
     recorder = MetricsRecorderConfig(bag_path=str(bag), scenario=scenario,
                                      controller=controller, start=start)
     python = [sys.executable, '-m']
@@ -80,8 +82,7 @@ def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller
                              *_ros_args({**sim_time, **vars(recorder)})],
         'plant_sim': [*python, 'greenhouse_ros.nodes.plant_sim', *_ros_args(sim_time)],
         'nmpc_controller': [*python, 'greenhouse_ros.nodes.nmpc_controller',
-                            *_ros_args({**sim_time, 'model': nmpc.model,
-                                        'horizon': nmpc.horizon})],
+                            *_ros_args({**sim_time, **vars(nmpc)})],
         'weather_replayer': [*python, 'greenhouse_ros.nodes.weather_replayer',
                              *_ros_args(vars(replayer))],
     }
@@ -111,7 +112,7 @@ def run_graph(args: argparse.Namespace, out: Path, *,
     weather = make_weather(args.weather, start=args.start, days=args.days, seed=args.seed)
     scenario = scenario_name(weather)
     start = f'{weather.start:%Y-%m-%d}' if weather.start else ''
-    controller = 'mpc' + str(args.horizon) if args.controller == 'mpc' else 'rule'
+    controller = controller_name(args.controller, args.horizon)
     bag = out / 'run.mcap'
     logs = out / 'logs'
     logs.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,7 @@ import sys
 from greenhouse_ros.cli._interrupt import Interruptible
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import Controller
+from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.scores import (markdown_table, score, Scores, write_figures,
                                    write_scores_json)
@@ -35,12 +36,26 @@ def add_weather_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--seed', type=int, default=0, help='seed of the synthetic weather')
 
 
+CONTROLLER_HELP = ('mpc: economic MPC on the van Henten model; gru, lstm: the neural MPC with '
+                   'the shipped (or --checkpoint) network; rule: thermostat')
+
+
+def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
+    """--horizon, --backend, --checkpoint: shared by simulate and run."""
+    parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
+    parser.add_argument('--backend', choices=NETWORK_BACKENDS, default='casadi',
+                        help='gru/lstm: the network inside the NLP, written in CasADi symbols '
+                             '(default) or the PyTorch module through L4CasADi')
+    parser.add_argument('--checkpoint', default='',
+                        help='gru/lstm: checkpoint path without suffix (default: shipped model)')
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--controller', choices=CONTROLLERS, default=['mpc'], nargs='+',
-                        help='mpc: economic MPC on the van Henten model; rule: thermostat; '
-                             'several run one after the other on the same weather')
+                        help=CONTROLLER_HELP + '; several run one after the other on the same '
+                                               'weather')
     add_weather_arguments(parser)
-    parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
+    add_controller_arguments(parser)
     parser.add_argument('--out', type=Path, default=None,
                         help='output folder (default runs/<controller>; with several '
                              'controllers, one subfolder each)')
@@ -52,7 +67,8 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError(f'days={args.days!r}: must be > 0')
     weather = make_weather(args.weather, start=args.start, days=args.days, seed=args.seed)
     scenario = scenario_name(weather)
-    controllers = [make_controller(name, horizon=args.horizon) for name in args.controller]
+    controllers = [make_controller(name, horizon=args.horizon, backend=args.backend,
+                                   checkpoint=args.checkpoint) for name in args.controller]
     rows = []
     for controller in controllers:
         if args.out is None:

@@ -32,7 +32,8 @@ def test_every_parameter_is_described(node):
 @pytest.mark.parametrize('make, message', [
     (lambda: graph_config.WeatherReplayerConfig(horizon=0), 'horizon=0'),
     (lambda: graph_config.WeatherReplayerConfig(start='9 Feb'), "start='9 Feb'"),
-    (lambda: graph_config.NMPCControllerConfig(model='gru'), "model='gru'"),
+    (lambda: graph_config.NMPCControllerConfig(model='tcn'), "model='tcn'"),
+    (lambda: graph_config.NMPCControllerConfig(backend='onnx'), "backend='onnx'"),
     (lambda: graph_config.PlantSimConfig(initial_state=[1.0]), r'initial_state=\[1.0\]'),
     (lambda: graph_config.MetricsRecorderConfig(metrics_period_steps=0),
      'metrics_period_steps=0'),

@@ -1,0 +1,202 @@
+"""`greenhouse-ros bench table`: the paper's Table 5 on our scenarios, beside the paper's own.
+
+Every controller (the van Henten MPC24, then GRU and LSTM at each horizon) runs on the same
+scenario through the same in-process loop (`simulate`'s, bit-identical to the ROS graph). Each
+run is kept in OUT/<scenario>/<controller>/ (trajectory.csv, scores.json) and is not rerun when
+present, so an interrupted table resumes. Written per scenario: table5.md (ours, then the
+paper's numbers), table5.json, and figures (states with bounds, controls, weather; one panel per
+controller family).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Mapping
+
+from greenhouse_ros.cli._interrupt import Interruptible
+from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
+from greenhouse_ros.control.prediction import NETWORK_BACKENDS
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.scenarios import load_scenario, ScenarioConfig
+from greenhouse_ros.scores import markdown_table, score, Scores, write_scores_json
+from greenhouse_ros.wiring import controller_name, make_controller, NEURAL, scenario_name
+
+HORIZONS = (6, 12, 18, 24, 30)
+PAPER_TABLE5 = {   # the paper's Table 5 (its own 7-day scenario): the columns it reports
+    'LSTM6': (45.66, 0.93, 1.44, 17.71, 1.70, 1.65, 11.44, 27),
+    'GRU6': (49.65, 0.64, 0.99, 15.45, 1.76, 1.63, 11.44, 19),
+    'LSTM12': (52.52, 0.78, 1.65, 24.31, 1.80, 1.70, 11.46, 68),
+    'GRU12': (59.55, 0.69, 1.34, 16.67, 1.76, 1.68, 11.46, 66),
+    'LSTM18': (56.68, 0.83, 1.63, 22.31, 1.68, 1.70, 11.46, 159),
+    'GRU18': (61.11, 0.64, 1.39, 16.49, 1.86, 1.69, 11.47, 147),
+    'LSTM24': (59.38, 0.77, 1.59, 23.52, 1.61, 1.70, 11.47, 360),
+    'GRU24': (62.93, 0.71, 1.47, 17.62, 1.85, 1.71, 11.47, 254),
+    'LSTM30': (58.68, 0.82, 1.61, 23.61, 1.48, 1.70, 11.47, 502),
+    'GRU30': (63.63, 0.79, 1.50, 17.80, 1.92, 1.70, 11.47, 422),
+    'MPC24': (50.61, 1.18, 0.00, 54.77, 0.93, 1.86, 11.44, 0.01),
+}
+PAPER_COLUMNS = ('Temp viol. [%]', 'Day temp dev. [°C]', 'Night temp dev. [°C]',
+                 'Hum viol. [%]', 'Hum mean dev. [%]', 'EPI [Hfl m-2]', 'Dry matter [g m-2]',
+                 'Processing time [s]')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('what', choices=('table',), help="table: the paper's Table 5")
+    parser.add_argument('--scenario', nargs='+', default=['paper-week', 'season-40'],
+                        help='scenario names (config/scenarios) or files')
+    parser.add_argument('--models', nargs='*', choices=NEURAL, default=list(NEURAL),
+                        help='neural controller families (none: the MPC alone)')
+    parser.add_argument('--horizons', type=int, nargs='+', default=list(HORIZONS),
+                        help='horizons of the neural controllers [steps of 900 s]')
+    parser.add_argument('--backend', choices=NETWORK_BACKENDS, default='casadi',
+                        help='network back-end inside the NLP')
+    parser.add_argument('--days', type=float, default=None,
+                        help="override every scenario's length [days] (quick looks)")
+    parser.add_argument('--out', type=Path, default=Path('results') / 'table5',
+                        help='output folder (default results/table5)')
+    parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+
+
+def main(args: argparse.Namespace) -> int:
+    if any(h < 1 for h in args.horizons):
+        raise ConfigError(f'horizons={args.horizons!r}: each must be >= 1')
+    runs = [('mpc', 24)] + [(m, h) for m in args.models for h in args.horizons]
+    for name in args.scenario:
+        scenario = load_scenario(name)
+        if args.days is not None:
+            scenario = ScenarioConfig(**{**vars(scenario), 'days': args.days})
+        out = args.out / scenario.name
+        trajectories = [_run_or_load(family, horizon, scenario, out, args)
+                        for family, horizon in runs]
+        rows = [score(t) for t in trajectories]
+        text = table_markdown(scenario, rows)
+        (out / 'table5.md').write_text(text)
+        (out / 'table5.json').write_text(json.dumps(table_json(scenario, rows), indent=1) + '\n')
+        written = ['table5.md', 'table5.json']
+        if not args.no_figures:
+            written += [p.name for p in write_family_figures(trajectories, out)]
+        print(text)
+        print(f'bench table {scenario.name}: wrote {", ".join(written)} to {out}/',
+              file=sys.stderr)
+    return 0
+
+
+def _run_or_load(family: str, horizon: int, scenario: ScenarioConfig, out: Path,
+                 args: argparse.Namespace) -> Trajectory:
+    from tqdm import tqdm
+    folder = out / controller_name(family, horizon)
+    weather = scenario.make_weather()
+    if (folder / 'trajectory.csv').is_file() and (folder / 'scores.json').is_file():
+        return Trajectory.read_csv(folder / 'trajectory.csv',
+                                   controller=controller_name(family, horizon),
+                                   scenario=scenario_name(weather))
+    controller = make_controller(family, horizon=horizon, backend=args.backend)
+    folder.mkdir(parents=True, exist_ok=True)
+    label = f'{controller.name} {scenario.name}'
+    t0 = time.perf_counter()
+    with tqdm(total=len(weather), unit='step', desc=label, file=sys.stderr,
+              mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar, \
+            Interruptible() as interrupt:
+        def progress(k: int) -> None:
+            bar.update(1)
+            interrupt.check()
+        trajectory = run_closed_loop(controller, weather, forecast_steps=horizon,
+                                     scenario=scenario_name(weather), progress=progress)
+    print(f'{label}: {time.perf_counter() - t0:.0f} s', file=sys.stderr)
+    trajectory.write_csv(folder / 'trajectory.csv')
+    write_scores_json(score(trajectory), folder / 'scores.json')
+    return trajectory
+
+
+def table_markdown(scenario: ScenarioConfig, rows: list[Scores]) -> str:
+    paper_head = '| Model | ' + ' | '.join(PAPER_COLUMNS) + ' |'
+    paper_rule = '|---|' + '|'.join('---:' for _ in PAPER_COLUMNS) + '|'
+    paper_rows = [f'| {name} | ' + ' | '.join(f'{v:g}' for v in values) + ' |'
+                  for name, values in PAPER_TABLE5.items()]
+    return '\n'.join([
+        f'## Table 5 on {scenario.name}: {scenario.description or scenario_label(scenario)}',
+        '',
+        markdown_table(rows, label='Model', names=[r.controller.upper() for r in rows]),
+        '',
+        "## The paper's Table 5 (its own 7-day scenario, its machine)",
+        '',
+        paper_head, paper_rule, *paper_rows, ''])
+
+
+def scenario_label(scenario: ScenarioConfig) -> str:
+    return f'{scenario.weather}, {scenario.start} + {scenario.days:g} days'
+
+
+def table_json(scenario: ScenarioConfig, rows: list[Scores]) -> dict[str, object]:
+    def clean(data: Mapping[str, object]) -> dict[str, object]:
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v)
+                for k, v in data.items()}
+    return {'scenario': vars(scenario), 'ours': [clean(r.as_dict()) for r in rows],
+            'paper': {name: dict(zip(PAPER_COLUMNS, values))
+                      for name, values in PAPER_TABLE5.items()}}
+
+
+def write_family_figures(trajectories: list[Trajectory], out: Path) -> list[Path]:
+    """table5_states.png, table5_controls.png, table5_weather.png: one column of panels per
+    controller family (MPC, GRU, LSTM), every horizon of a family overlaid."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from greenhouse_ros.control.constraints import OutputBounds
+    from greenhouse_ros.plant.names import axis_label, DISTURBANCE_NAMES, INPUT_NAMES, \
+        OUTPUT_NAMES
+
+    families: dict[str, list[Trajectory]] = {}
+    for t in trajectories:
+        families.setdefault(t.controller.rstrip('0123456789') or t.controller, []).append(t)
+    bounds = OutputBounds()
+    paths = []
+    for what, names, rows in (('states', OUTPUT_NAMES, 4), ('controls', INPUT_NAMES, 3)):
+        fig, axes = plt.subplots(rows, len(families), figsize=(5 * len(families), 2.2 * rows),
+                                 sharex=True, squeeze=False)
+        for col, (family, members) in enumerate(families.items()):
+            for t in members:
+                days = np.arange(len(t)) * t.step_s / 86400.0
+                series = t.y if what == 'states' else t.u
+                for j in range(rows):
+                    axes[j, col].plot(days, series[:, j], lw=0.8, label=t.controller)
+            first = members[0]
+            days = np.arange(len(first)) * first.step_s / 86400.0
+            if what == 'states':
+                low, high = bounds.temperature(first.d[:, 0])
+                axes[2, col].fill_between(days, low, high, step='post', color='tab:orange',
+                                          alpha=0.2, label='bounds')
+                axes[3, col].axhline(bounds.rh_max_pct, color='tab:red', ls='--', lw=0.8)
+                axes[1, col].axhline(bounds.co2_max_ppm, color='tab:red', ls='--', lw=0.8)
+            axes[0, col].set_title(family.upper())
+            axes[0, col].legend(fontsize=6, loc='upper left')
+            axes[-1, col].set_xlabel('time [days]')
+        for j, name in enumerate(names):
+            axes[j, 0].set_ylabel(axis_label(name), fontsize=8)
+        for ax in axes.ravel():
+            ax.grid(alpha=0.3)
+        fig.tight_layout()
+        paths.append(out / f'table5_{what}.png')
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
+    first = trajectories[0]
+    days = np.arange(len(first)) * first.step_s / 86400.0
+    fig, axes = plt.subplots(4, 1, figsize=(10, 7), sharex=True)
+    for j, (ax, name) in enumerate(zip(axes, DISTURBANCE_NAMES)):
+        ax.plot(days, first.d[:, j], lw=0.8, color='tab:blue')
+        ax.set_ylabel(axis_label(name), fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f'Weather: {first.scenario}')
+    axes[-1].set_xlabel('time [days]')
+    fig.tight_layout()
+    paths.append(out / 'table5_weather.png')
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,98 @@
+"""The neural MPC: back-ends agree, limits hold on every step, failures fall back."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import EconomicMPC, MPCConfig
+from greenhouse_ros.control.base import ControlStatus, Measurement
+from greenhouse_ros.control.constraints import InputLimits
+from greenhouse_ros.learning.default_models import load_default
+from greenhouse_ros.learning.neural_prediction import NeuralPrediction
+from greenhouse_ros.weather.weather import NIGHT_RADIATION
+from greenhouse_ros.wiring import make_controller, make_weather, NEURAL_MPC
+
+SHORT = 6   # horizon of the quick problems [steps]
+
+
+@pytest.fixture(scope='module')
+def weather():
+    return make_weather('synthetic', days=1.0)
+
+
+@pytest.fixture(scope='module')
+def recorded(weather):
+    """Twelve steps of the van Henten MPC: a realistic history for a fixed problem."""
+    return run_closed_loop(make_controller('mpc', horizon=SHORT), weather, steps=12,
+                           forecast_steps=SHORT)
+
+
+def fixed_problem_first_move(prediction, recorded, weather, config):
+    """Feed the recorded history, then solve step 12 once; returns u(12)."""
+    mpc = EconomicMPC(prediction, config)
+    for k in range(12):
+        mpc._remember(Measurement(k, recorded.y[k], _applied(recorded, k)),
+                      weather.forecast(k, 1)[0])
+    u, status = mpc.act(Measurement(12, recorded.y[12], recorded.u[11]),
+                        weather.forecast(12, SHORT))
+    assert status.ok, status
+    return u
+
+
+def _applied(trajectory, k):
+    return np.zeros(3) if k == 0 else trajectory.u[k - 1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('arch', ['gru', 'lstm'])
+def test_casadi_and_l4casadi_backends_give_the_same_first_move(arch, recorded, weather):
+    pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
+    # The production solver from a cold start (COLD_RTI_CALLS real-time iterations).
+    config = replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0)
+    predictor = load_default(arch)
+    moves = [fixed_problem_first_move(NeuralPrediction(predictor, backend=backend), recorded,
+                                      weather, config) for backend in ('casadi', 'l4casadi')]
+    assert np.max(np.abs(moves[0] - moves[1]) / InputLimits().upper) < 1e-4
+    # A move, not a trivial answer at a bound for both.
+    assert 0 < np.max(moves[0] / InputLimits().upper) < 1
+
+
+@pytest.mark.parametrize('name', ['gru', 'lstm'])
+def test_neural_controllers_respect_bounds_and_rate_limits_on_every_step(name, weather):
+    controller = make_controller(name, horizon=SHORT)
+    trajectory = run_closed_loop(controller, weather, steps=16, forecast_steps=SHORT)
+    limits = InputLimits()
+    for k in range(16):
+        night = weather.d[k, 0] < NIGHT_RADIATION
+        assert limits.admissible(trajectory.u[k], _applied(trajectory, k), bool(night)), k
+    assert np.mean(trajectory.ok[:-1]) > 0.9   # the neural MPC itself decided
+
+
+def test_failed_neural_solve_falls_back_to_the_van_henten_mpc_then_the_rule(weather):
+    chain = make_controller('gru', horizon=SHORT, max_wall_time_s=60.0)
+    neural = chain.primary
+    measurement = Measurement(0, np.array([15.0, 700.0, 15.0, 70.0]), np.zeros(3))
+    forecast = weather.forecast(0, SHORT)
+
+    neural.config = replace(neural.config, max_wall_time_s=1e-9)   # forced: over budget
+    u, status = chain.act(measurement, forecast)
+    assert not status.ok and status.fallback == 'van_henten_mpc', status
+    assert 'time budget' in status.reason
+    u_mpc, _ = make_controller('mpc', horizon=SHORT).act(measurement, forecast)
+    assert np.allclose(u, u_mpc, atol=1e-6)
+
+    _, backup_mpc = chain.backups[0]
+    backup_mpc.act = lambda m, f: (np.full(3, np.nan), ControlStatus(False, 0.0, 0, 'forced'))
+    u, status = chain.act(measurement, forecast)
+    assert status.fallback == 'rule' and np.all(np.isfinite(u)), status
+
+
+def test_non_finite_network_output_is_a_failure_not_a_move(weather):
+    prediction = NeuralPrediction(load_default('gru'))
+    broken = MPCConfig(horizon=SHORT, solver='rti', hessian='gauss-newton', expand=False)
+    mpc = EconomicMPC(prediction, broken)
+    bad_history = Measurement(0, np.array([15.0, np.inf, 15.0, 70.0]), np.zeros(3))
+    u, status = mpc.act(bad_history, weather.forecast(0, SHORT))
+    assert not status.ok and np.all(np.isfinite(u)), status
