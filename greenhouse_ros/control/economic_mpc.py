@@ -164,7 +164,7 @@ class EconomicMPC:
         y1_now = ca.MX.sym('y1_now')
         u = ca.diag(ca.DM(self._u_max)) @ w
         scale_l = ca.DM(lifted_scale)
-        lifted = ca.diag(scale_l) @ zs
+        lifted = ca.diag(scale_l) @ zs if multiple else zs
         y_next_sym = ca.MX.sym('y_next', 4, n if self._lift_outputs else 0)
         if self._lift_outputs:
             y = lifted

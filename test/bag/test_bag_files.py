@@ -43,7 +43,7 @@ def write_foreign_bag(path, trajectory, *, extra=()):
                     (contract.STATE, trajectory.x[k])]
             if k < trajectory.steps:
                 rows += [(contract.APPLIED_CONTROL, trajectory.u[k]),
-                         (contract.CONTROLLER_STATUS, [trajectory.solve_time_s[k], 0, 1, 0])]
+                         (contract.CONTROLLER_STATUS, [trajectory.solve_time_s[k], 0, 1, 0, 0])]
             for topic, values in rows:
                 writer.write_message(topic.name, schema, message(topic, k, values),
                                      log_time=k * STEP_NS)

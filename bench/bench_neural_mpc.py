@@ -1,0 +1,71 @@
+"""The neural MPC's back-ends and solvers, measured side by side in one run.
+
+Usage: python bench/bench_neural_mpc.py [--days 1] [--arch gru] [--horizon 24] [--solvers]
+Runs the closed loop on the embedded synthetic default (from 2014-02-09) with the shipped
+network for each variant and prints the median / p90 solve time per step, the scores that the
+solver choice moves (EPI, violations, dry matter), and each variant's time ratio to the
+default (casadi back-end, real-time iteration). Without --solvers: the two back-ends only.
+"""
+
+import argparse
+from dataclasses import replace
+import time
+
+import numpy as np
+
+from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import EconomicMPC
+from greenhouse_ros.learning.default_models import load_default
+from greenhouse_ros.learning.neural_prediction import NeuralPrediction
+from greenhouse_ros.scores import score
+from greenhouse_ros.wiring import make_weather, NEURAL_MPC
+
+BACKENDS = {
+    'casadi back-end, RTI (default)': ('casadi', NEURAL_MPC),
+    'l4casadi back-end, RTI': ('l4casadi', replace(NEURAL_MPC, parallel_threads=1)),
+}
+SOLVERS = {
+    'casadi, RTI without line search': ('casadi', replace(NEURAL_MPC, line_search_steps=0)),
+    'casadi, RTI 2 SQP steps': ('casadi', replace(NEURAL_MPC, sqp_iterations=2)),
+    'casadi, RTI, OSQP': ('casadi', replace(NEURAL_MPC, qp_solver='osqp')),
+    'casadi, IPOPT Gauss-Newton to 1e-4': ('casadi', replace(NEURAL_MPC, solver='ipopt',
+                                                             max_iter=50)),
+    'casadi, IPOPT L-BFGS to 1e-4': ('casadi', replace(NEURAL_MPC, solver='ipopt',
+                                                       hessian='limited-memory', max_iter=50)),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--days', type=float, default=1.0)
+    parser.add_argument('--arch', choices=('gru', 'lstm'), default='gru')
+    parser.add_argument('--horizon', type=int, default=24)
+    parser.add_argument('--solvers', action='store_true', help='also the solver variants')
+    args = parser.parse_args()
+    weather = make_weather('synthetic', days=args.days)
+    predictor = load_default(args.arch)
+    variants = {**BACKENDS, **(SOLVERS if args.solvers else {})}
+    print(f'{args.arch.upper()}{args.horizon} on {args.days:g} synthetic days '
+          f'({len(weather)} steps)')
+    print(f'{"variant":38s} {"median ms":>9s} {"p90 ms":>7s} {"ratio":>6s} {"fallb %":>7s} '
+          f'{"EPI":>6s} {"hum %":>6s} {"temp %":>6s} {"DM g/m2":>7s}')
+    reference = None
+    for label, (backend, config) in variants.items():
+        prediction = NeuralPrediction(predictor, backend=backend)   # l4casadi: cached build
+        mpc = EconomicMPC(prediction, replace(config, horizon=args.horizon,
+                                              max_wall_time_s=60.0))
+        t0 = time.perf_counter()
+        trajectory = run_closed_loop(mpc, weather, forecast_steps=args.horizon)
+        wall = time.perf_counter() - t0
+        s = score(trajectory)
+        median = 1000 * float(np.median(trajectory.solve_time_s[:-1]))
+        p90 = 1000 * float(np.percentile(trajectory.solve_time_s[:-1], 90))
+        reference = reference or median
+        print(f'{label:38s} {median:9.1f} {p90:7.1f} {median / reference:6.2f} '
+              f'{s.fallback_pct:7.1f} {s.epi_hfl_m2:6.3f} {s.hum_violation_pct:6.2f} '
+              f'{s.temp_violation_pct:6.2f} {s.dry_matter_g_m2:7.2f}   ({wall:.0f} s)',
+              flush=True)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,55 @@
+"""`greenhouse-ros bench table` and the scenario files it reads."""
+
+import json
+
+import pytest
+
+from greenhouse_ros.cli.main import main
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.scenarios import load_scenario, SCENARIOS
+
+
+@pytest.mark.parametrize('name', SCENARIOS)
+def test_shipped_scenarios_load(name):
+    scenario = load_scenario(name)
+    assert scenario.days > 0 and scenario.description
+
+
+def test_paper_week_is_the_papers_week():
+    scenario = load_scenario('paper-week')
+    assert (scenario.start, scenario.days) == ('2014-01-10', 7.0)
+    assert 'WurGlas2014' in scenario.weather
+
+
+def test_bad_scenario_file_names_the_key(tmp_path):
+    path = tmp_path / 'odd.yaml'
+    path.write_text("weather: synthetic\nstart: '2014-02-09'\ndays: 3\nlength: 4\n")
+    with pytest.raises(ConfigError, match="unknown key 'length'"):
+        load_scenario(str(path))
+    path.write_text("weather: synthetic\nstart: '9 Feb'\ndays: 3\n")
+    with pytest.raises(ConfigError, match="start='9 Feb'"):
+        load_scenario(str(path))
+    with pytest.raises(ConfigError, match="scenario='nowhere'"):
+        load_scenario('nowhere')
+
+
+def test_bench_table_writes_ours_beside_the_papers_and_resumes(tmp_path, capsys):
+    argv = ['bench', 'table', '--scenario', 'synthetic', '--days', '0.25', '--models', 'gru',
+            '--horizons', '6', '--out', str(tmp_path)]
+    assert main(argv) == 0
+    folder = tmp_path / 'synthetic'
+    text = (folder / 'table5.md').read_text()
+    assert '| MPC24 |' in text and '| GRU6 |' in text
+    assert "The paper's Table 5" in text and '| GRU24 | 62.93 |' in text
+    data = json.loads((folder / 'table5.json').read_text())
+    assert [row['controller'] for row in data['ours']] == ['mpc24', 'gru6']
+    assert data['paper']['MPC24']['EPI [Hfl m-2]'] == 1.86
+    for name in ('table5_states.png', 'table5_controls.png', 'table5_weather.png'):
+        assert (folder / name).stat().st_size > 10_000
+    # A second call reads the runs back instead of rerunning them: same table.
+    stamp = (folder / 'gru6' / 'trajectory.csv').stat().st_mtime_ns
+    assert main(argv + ['--no-figures']) == 0
+    assert (folder / 'gru6' / 'trajectory.csv').stat().st_mtime_ns == stamp
+    again = json.loads((folder / 'table5.json').read_text())
+    assert [r['epi_hfl_m2'] for r in again['ours']] == pytest.approx(
+        [r['epi_hfl_m2'] for r in data['ours']], rel=1e-9)
