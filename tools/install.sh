@@ -31,5 +31,7 @@ fi
 if [ "${1:-}" = "--test" ]; then
   pip_install -r requirements-test.txt
 fi
-pip_install --no-deps --no-build-isolation -e .
+# PEP 660: with wheel present (l4casadi needs it) pip would otherwise fall back to the
+# legacy `setup.py develop`, which rejects the ament script_dir option in setup.cfg.
+pip_install --no-deps --no-build-isolation --use-pep517 -e .
 echo "install: done ($venv)" >&2
