@@ -28,13 +28,18 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--residual', action=argparse.BooleanOptionalAction, default=True,
                         help='predict the change of y (ours, default) or y itself (as the '
                              'paper, --no-residual); the same parameters either way')
+    parser.add_argument('--standardize-change', action=argparse.BooleanOptionalAction,
+                        default=False,
+                        help='residual only: scale each output\'s change by its standard '
+                             'deviation and weigh the loss alike, so that slow dry weight '
+                             'counts as much as temperature (the shipped models use it)')
 
 
 def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
     overrides = {k: v for k, v in (('epochs', args.epochs), ('lr', args.lr)) if v is not None}
     preset = TrainConfig.paper if args.preset == 'paper' else TrainConfig.ours
     return preset(**overrides, max_train_windows=args.max_train_windows, seed=args.seed,
-                  device=args.device, **fixed)
+                  device=args.device, standardize_change=args.standardize_change, **fixed)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -69,6 +69,8 @@ def _forward(x: ca.MX, w: dict[str, ca.DM], a: Architecture) -> ca.MX:
     head = ca.fmax(w['fc1.weight'] @ features + w['fc1.bias'], 0)
     out = w['fc2.weight'] @ head + w['fc2.bias']
     if a.residual:   # the network predicts the change of y from the window's last row
+        if a.change_scale is not None:
+            out = out * ca.DM(a.change_scale)
         out = out + ca.vertcat(*[x[column, -1] for column in a.y_columns])
     return out
 

@@ -78,6 +78,8 @@ def load_checkpoint(path: str | Path) -> Predictor:
         raise ConfigError(f'{meta_path}: format={meta.get("format")!r}, expected {FORMAT!r}')
     fields = dict(meta['architecture'])
     fields['y_columns'] = tuple(fields.get('y_columns', (3, 4, 5, 6)))
+    if fields.get('change_scale') is not None:
+        fields['change_scale'] = tuple(float(v) for v in fields['change_scale'])
     architecture = Architecture(**fields)
     model = RecurrentPredictor(architecture)
     state = _load_weights(base.with_suffix('.pt'))

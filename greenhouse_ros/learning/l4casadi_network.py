@@ -59,6 +59,10 @@ class PhysicalWindowModule(nn.Module):
         self.register_buffer('target_low', torch.tensor(t.low, dtype=torch.float32)[:, None])
         self.register_buffer('target_span',
                              torch.tensor(t.high - t.low, dtype=torch.float32)[:, None])
+        change = predictor.architecture.change_scale
+        if change is not None:
+            self.register_buffer('change_scale',
+                                 torch.tensor(change, dtype=torch.float32)[:, None])
 
     def forward(self, window: torch.Tensor) -> torch.Tensor:
         a = self.architecture
@@ -74,6 +78,8 @@ class PhysicalWindowModule(nn.Module):
         head = torch.relu(self._w('fc1.weight') @ sequence[:, -1:] + self._w('fc1.bias')[:, None])
         out = self._w('fc2.weight') @ head + self._w('fc2.bias')[:, None]   # (outputs, 1)
         if a.residual:
+            if a.change_scale is not None:
+                out = out * self._w('change_scale')
             out = out + x[list(a.y_columns), -1:]
         return out * self._w('target_span') + self._w('target_low')
 

@@ -37,6 +37,11 @@ class Architecture:
     network predicts y itself (False); a one-step change is far easier to learn."""
     y_columns: tuple[int, ...] = (3, 4, 5, 6)
     """Where y sits among the input features (u, y, d order), for `residual`."""
+    change_scale: tuple[float, ...] | None = None
+    """Residual networks only: per-output size (scaled units) of the network's raw output,
+    y(t+1) = y(t) + change_scale * out. Training fits it to the standard deviation of the
+    one-step change and measures the loss in those units, so that dry weight, which moves by
+    1e-4 of its range per step, weighs as much as temperature. None: 1 (no standardisation)."""
 
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
@@ -44,6 +49,11 @@ class Architecture:
         require(0.0 <= self.dropout < 1.0, 'dropout', self.dropout, 'in [0, 1)')
         require(len(self.y_columns) == self.n_outputs, 'y_columns', self.y_columns,
                 f'{self.n_outputs} feature indices')
+        if self.change_scale is not None:
+            require(self.residual, 'change_scale', self.change_scale, 'only with residual=True')
+            require(len(self.change_scale) == self.n_outputs
+                    and all(s > 0 and s < float('inf') for s in self.change_scale),
+                    'change_scale', self.change_scale, f'{self.n_outputs} positive numbers')
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -63,6 +73,9 @@ class RecurrentPredictor(nn.Module):
         self.fc1 = nn.Linear(width, a.head)
         self.dropout = nn.Dropout(a.dropout)
         self.fc2 = nn.Linear(a.head, a.n_outputs)
+        # Not a parameter nor in the state_dict: it lives in the architecture (JSON).
+        self._change_scale = (torch.tensor(a.change_scale, dtype=torch.float32)
+                              if a.change_scale is not None else None)
 
     @property
     def recurrent(self) -> nn.Module:
@@ -72,6 +85,8 @@ class RecurrentPredictor(nn.Module):
         sequence, _ = self.recurrent(x)
         out = self.fc2(self.dropout(torch.relu(self.fc1(sequence[:, -1, :]))))
         if self.architecture.residual:   # inputs and targets share the y scaling
+            if self._change_scale is not None:
+                out = out * self._change_scale.to(out)
             out = out + x[:, -1, list(self.architecture.y_columns)]
         return out
 

@@ -8,7 +8,7 @@ block (its rows and its target stay outside), and the scalers are fitted on trai
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import math
 import time
 from typing import Callable
@@ -47,6 +47,9 @@ class TrainConfig:
     """'auto' (CUDA when present), 'cpu' or 'cuda'."""
     max_train_windows: int = 0
     """Use at most this many training windows, evenly spread (0: all)."""
+    standardize_change: bool = False
+    """Residual networks: fit Architecture.change_scale (the standard deviation of each
+    output's one-step change on the training windows) and measure the loss in those units."""
 
     def __post_init__(self) -> None:
         require(self.epochs >= 1, 'epochs', self.epochs, '>= 1')
@@ -128,6 +131,15 @@ def fit_scalers(episodes: list[Episode], index: NDArray[np.int64], window: int
     return features, MinMaxScaler(features.low[Y_COLUMNS], features.high[Y_COLUMNS])
 
 
+def change_scale(episodes: list[Episode], index: NDArray[np.int64], window: int,
+                 target_scaler: MinMaxScaler) -> tuple[float, ...]:
+    """Standard deviation of each output's one-step change over the windows `index`, in the
+    target scaler's units (floored at 1e-6 of the range: a constant output stays finite)."""
+    _, target, current = _rows(episodes, index, window)
+    change = target_scaler.transform(target) - target_scaler.transform(current)
+    return tuple(float(max(v, 1e-6)) for v in np.std(change, axis=0))
+
+
 @dataclass
 class Evaluation:
     """One-step-ahead errors on a set of windows."""
@@ -191,6 +203,9 @@ def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Archi
     n_val = int(round(len(index) * config.validation_fraction))
     train_index, val_index = index[:len(index) - n_val], index[len(index) - n_val:]
     feature_scaler, target_scaler = fit_scalers(episodes, train_index, architecture.window)
+    if config.standardize_change and architecture.residual and architecture.change_scale is None:
+        architecture = replace(architecture, change_scale=change_scale(
+            episodes, train_index, architecture.window, target_scaler))
     device = _device(config.device)
 
     def tensors(idx: NDArray[np.int64]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -204,7 +219,14 @@ def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Archi
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.StepLR(optimiser, step_size=config.lr_step_epochs,
                                                 gamma=config.lr_gamma)
-    loss_fn = nn.MSELoss()
+    # Mean squared error, per output in units of its change_scale when there is one.
+    weight = torch.ones(architecture.n_outputs) if architecture.change_scale is None else \
+        torch.tensor(architecture.change_scale, dtype=torch.float32) ** -2
+    weight = weight.to(device)
+
+    def loss_fn(predicted: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return torch.mean((predicted - target) ** 2 * weight)
+
     history, best, best_state, stale = History(), math.inf, None, 0
     t0 = time.perf_counter()
     for epoch in range(config.epochs):

@@ -14,10 +14,14 @@ from greenhouse_ros.learning.neural_prediction import NeuralPrediction
 from greenhouse_ros.learning.scaling import MinMaxScaler
 
 
-def random_predictor(arch: str, bidirectional: bool, residual: bool, seed: int) -> Predictor:
+def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed: int
+                     ) -> Predictor:
+    """residual: False, True, or 'scaled' (residual with a per-output change_scale)."""
     torch.manual_seed(seed)
+    change_scale = (0.3, 0.01, 2.0, 0.7) if residual == 'scaled' else None
     architecture = Architecture(arch=arch, window=5, layers=2, hidden=6, head=5,
-                                bidirectional=bidirectional, residual=residual)
+                                bidirectional=bidirectional, residual=bool(residual),
+                                change_scale=change_scale)
     model = RecurrentPredictor(architecture)
     with torch.no_grad():   # weights well away from zero, so every gate matters
         for parameter in model.parameters():
@@ -32,7 +36,7 @@ def random_predictor(arch: str, bidirectional: bool, residual: bool, seed: int) 
 
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
 @pytest.mark.parametrize('bidirectional', [False, True])
-@pytest.mark.parametrize('residual', [False, True])
+@pytest.mark.parametrize('residual', [False, True, 'scaled'])
 def test_casadi_network_equals_pytorch_on_random_windows(arch, bidirectional, residual):
     predictor = random_predictor(arch, bidirectional, residual, seed=3)
     network = network_function(predictor)
