@@ -19,6 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--seed', type=int, default=0, help='seed of the scenario variation')
     parser.add_argument('--perturbation', type=float, default=0.05,
                         help='std of the exploratory input noise, as a fraction of u_max')
+    parser.add_argument('--excitation', action='store_true',
+                        help='add to every crop cycle an episode of random held inputs (no '
+                             'MPC, seconds each): the input responses a neural MPC will query')
     parser.add_argument('--no-variation', action='store_true',
                         help='SPEC bounds and initial state for every episode, no input noise')
     parser.add_argument('--limit', type=int, default=0,
@@ -27,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     scenarios = plan_scenarios(args.weather, days=args.days, seed=args.seed,
-                               perturbation=args.perturbation, vary=not args.no_variation)
+                               perturbation=args.perturbation, vary=not args.no_variation,
+                               excitation=args.excitation)
     if args.limit:
         scenarios = scenarios[:args.limit]
     from tqdm import tqdm

@@ -7,6 +7,18 @@ episode draws its temperature and humidity bounds within agronomic ranges, its i
 and small exploratory perturbations of the applied inputs, so that the data excites the
 dynamics beyond the MPC's own habits.
 
+That is not enough for a network that an optimiser will query anywhere in the input box: an
+MPC's inputs are a narrow function of the state, and a network trained on them alone predicts
+nonsense for the input sequences a neural MPC goes looking for (sustained heating at night,
+say). With `excitation` every crop cycle gets a second episode whose inputs are random levels
+in the input box, each held for a random 1 to 12 h and reached within the rate limits: cheap
+(no NLP) and covering the responses to every input in every weather.
+
+Excitation episodes also vary the outdoor CO2: KNMI records carry none and their loader fills a
+constant 400 ppm, so a network trained on them alone never learns what outdoor CO2 does (through
+ventilation) and meets measured records such as WUR 2014 (343-702 ppm) far outside its inputs'
+range, a shift that alone took its one-step temperature error from 0.09 to 0.9 °C.
+
 On disk: DIR/manifest.json (scenarios and generation settings) and one compressed NPZ per
 episode, DIR/episodes/<id>.npz with arrays d (T, 4), u (T, 3), y (T, 4) at 900 s, where row t
 holds d(t), the u(t) applied over [t, t+1) and y(t); an episode is written atomically, so an
@@ -15,7 +27,7 @@ interrupted generation resumes without duplicating or truncating one.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timedelta
 import json
 import os
@@ -26,12 +38,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenhouse_ros.closed_loop import run_closed_loop
-from greenhouse_ros.control import (ControlStatus, EconomicMPC, Measurement, MPCConfig,
-                                    OutputBounds, VanHentenPrediction)
+from greenhouse_ros.control import (ControlStatus, EconomicMPC, InputLimits, Measurement,
+                                    MPCConfig, OutputBounds, VanHentenPrediction)
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning._parallel import parallel_map
 from greenhouse_ros.plant.plant import X0
 from greenhouse_ros.weather import load_weather, NIGHT_RADIATION, synthetic_weather, Weather
+from greenhouse_ros.weather.conversions import co2_ppm_to_density
 
 FEATURES = ('u_co2', 'u_vent', 'u_heat', 'y_dw', 'y_co2', 'y_temp', 'y_rh',
             'd_rad', 'd_co2', 'd_temp', 'd_hum')
@@ -59,6 +72,8 @@ class Scenario:
     """Std of the exploratory input noise, as a fraction of u_max (0: pure MPC)."""
     seed: int
     horizon: int = 24
+    policy: str = 'mpc'
+    """'mpc': the MPC baseline (with `perturbation`); 'excitation': random held inputs."""
 
 
 @dataclass(frozen=True)
@@ -74,10 +89,20 @@ class Episode:
         return np.hstack([self.u, self.y, self.d])
 
 
+POLICIES = ('mpc', 'excitation')
+
+
 def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 0,
-                   perturbation: float = 0.05, vary: bool = True) -> list[Scenario]:
-    """Cut each record into consecutive `days`-long crop cycles and draw their conditions."""
+                   perturbation: float = 0.05, vary: bool = True,
+                   excitation: bool = False) -> list[Scenario]:
+    """Cut each record into consecutive `days`-long crop cycles and draw their conditions.
+
+    With `excitation`, each cycle's MPC episode is followed by an excitation episode (id
+    suffix '-x') on the same weather and initial state; the MPC episodes are the same as
+    without it (the excitation seeds come from a second generator).
+    """
     rng = np.random.default_rng(seed)
+    excitation_rng = np.random.default_rng([seed, 1])
     scenarios = []
     for source in weather_paths:
         record = _open(source, None, None)
@@ -107,6 +132,10 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
                 day_temp_c=bounds[1], rh_max_pct=bounds[2], x0=x0,
                 perturbation=perturbation if vary else 0.0,
                 seed=int(rng.integers(2 ** 31))))
+            if excitation:
+                scenarios.append(replace(scenarios[-1], episode_id=f'{name}-{start:%Y%m%d}-x',
+                                         policy='excitation', perturbation=0.0,
+                                         seed=int(excitation_rng.integers(2 ** 31))))
     return scenarios
 
 
@@ -142,14 +171,86 @@ class PerturbedController:
         return u, status
 
 
+class ExcitationController:
+    """Random input levels, uniform in the input box, each input held for its own random
+    `hold_steps` and approached within the rate limits (night CO2 rule kept).
+
+    Guard rails keep the climate in a box far wider than any MPC's bounds but short of the
+    absurd (open-loop random heating and CO2 drive the plant to 60 °C and 1e15 ppm, which
+    would stretch the scalers a thousandfold): beyond `temp_c` the heating and ventilation
+    are pushed the other way, beyond `co2_max_ppm` the CO2 supply stops, for a new hold.
+    """
+
+    name = 'excitation'
+
+    def __init__(self, seed: int, limits: InputLimits = InputLimits(),
+                 hold_steps: tuple[int, int] = (4, 48), temp_c: tuple[float, float] = (6.0, 32.0),
+                 co2_max_ppm: float = 2000.0):
+        self.limits, self.hold_steps = limits, hold_steps
+        self.temp_c, self.co2_max_ppm = temp_c, co2_max_ppm
+        self.rng = np.random.default_rng(seed)
+        self.target = np.zeros(3)
+        self.remaining = np.zeros(3, dtype=int)
+
+    def act(self, measurement: Measurement,
+            forecast: NDArray[np.float64]) -> tuple[NDArray[np.float64], ControlStatus]:
+        renew = self.remaining <= 0
+        count = int(renew.sum())
+        upper = self.limits.upper
+        self.target[renew] = self.rng.uniform(0.0, 1.0, count) * upper[renew]
+        self.remaining[renew] = self.rng.integers(self.hold_steps[0], self.hold_steps[1] + 1,
+                                                  count)
+        _, co2_ppm, temp, _ = measurement.y
+        hold = self.hold_steps[0]
+        if temp > self.temp_c[1] and self.target[2] > 0:        # too hot: cool down
+            self.target[1:], self.remaining[1:] = (upper[1], 0.0), hold
+        elif temp < self.temp_c[0] and self.target[2] < upper[2]:   # too cold: warm up
+            self.target[1:], self.remaining[1:] = (0.0, upper[2]), hold
+        if co2_ppm > self.co2_max_ppm and self.target[0] > 0:
+            self.target[0], self.remaining[0] = 0.0, hold
+        self.remaining -= 1
+        night = bool(forecast[0, 0] < NIGHT_RADIATION)
+        u = self.limits.project(self.target, measurement.u_applied, night)
+        return u, ControlStatus(ok=True, reason='excitation', solve_time_s=0.0, iterations=0)
+
+
+OUTDOOR_CO2_PPM = (370.0, 520.0, 40.0, (330.0, 720.0))
+"""Excitation episodes' outdoor CO2: a level uniform in [370, 520] ppm per episode plus a slow
+AR(1) variation of 40 ppm (15-min correlation 0.98), clipped to [330, 720] ppm."""
+
+
+def vary_outdoor_co2(weather: Weather, seed: int) -> Weather:
+    """The same weather with a randomly varying outdoor CO2 (OUTDOOR_CO2_PPM), in kg m-3."""
+    rng = np.random.default_rng(seed)
+    low, high, spread, (floor, ceiling) = OUTDOOR_CO2_PPM
+    n, rho = len(weather), 0.98
+    noise = np.empty(n)
+    noise[0] = rng.standard_normal()
+    for k in range(1, n):
+        noise[k] = rho * noise[k - 1] + np.sqrt(1 - rho ** 2) * rng.standard_normal()
+    ppm = np.clip(rng.uniform(low, high) + spread * noise, floor, ceiling)
+    d = weather.d.copy()
+    d[:, 1] = co2_ppm_to_density(d[:, 2], ppm)
+    return replace(weather, d=d, source=f'{weather.source} (outdoor CO2 varied)')
+
+
 def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = None) -> Episode:
     """Run one scenario's closed loop and return its arrays (T = steps + 1 rows)."""
     weather = _open(scenario.weather, datetime.strptime(scenario.start, '%Y-%m-%d'),
                     scenario.days)
-    bounds = OutputBounds(night_temp_c=scenario.night_temp_c, day_temp_c=scenario.day_temp_c,
-                          rh_max_pct=scenario.rh_max_pct)
-    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=scenario.horizon, bounds=bounds))
-    controller = PerturbedController(mpc, scenario.perturbation, scenario.seed)
+    if scenario.policy not in POLICIES:
+        raise ConfigError(f'{scenario.episode_id}: policy={scenario.policy!r}, expected one of '
+                          f'{", ".join(POLICIES)}')
+    controller: ExcitationController | PerturbedController
+    if scenario.policy == 'excitation':
+        controller = ExcitationController(scenario.seed)
+        weather = vary_outdoor_co2(weather, scenario.seed + 1)
+    else:
+        bounds = OutputBounds(night_temp_c=scenario.night_temp_c,
+                              day_temp_c=scenario.day_temp_c, rh_max_pct=scenario.rh_max_pct)
+        mpc = EconomicMPC(VanHentenPrediction(),
+                          MPCConfig(horizon=scenario.horizon, bounds=bounds))
+        controller = PerturbedController(mpc, scenario.perturbation, scenario.seed)
     trajectory = run_closed_loop(controller, weather, x0=np.array(scenario.x0),
                                  forecast_steps=scenario.horizon, progress=progress)
     u = trajectory.u.copy()
@@ -182,6 +283,8 @@ def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 
                'scenarios': [asdict(s) for s in scenarios]}
     if manifest.exists():
         existing = json.loads(manifest.read_text())
+        for old in existing['scenarios']:   # manifests from before the policy field
+            old.setdefault('policy', 'mpc')
         if existing['scenarios'] != json.loads(json.dumps(planned['scenarios'])):
             raise ConfigError(f'{manifest}: a different dataset is already there; choose '
                               'another --out or the same settings')

@@ -134,6 +134,30 @@ def test_training_lowers_the_loss_deterministically():
     assert np.all(np.isfinite(rollout_rmse(a, episodes, index[:20], horizon=5)))
 
 
+def test_standardized_change_is_the_spread_of_each_outputs_change_and_is_saved(tmp_path):
+    episodes = toy_episodes()
+    index = windows(episodes, 6)
+    config = TrainConfig(epochs=2, batch=16, lr=3e-3, standardize_change=True)
+    predictor, _ = train(episodes, index, Architecture(window=6, residual=True), config)
+    scale = predictor.architecture.change_scale
+    _, targets = fit_scalers(episodes, index, 6)
+    change = np.concatenate([targets.transform(e.y[6:]) - targets.transform(e.y[5:-1])
+                             for e in episodes])
+    np.testing.assert_allclose(scale, np.std(change, axis=0), rtol=1e-12)
+    assert scale[0] < 0.1 * scale[1]   # the slow output gets the small scale
+    save_checkpoint(predictor, tmp_path / 'p')
+    loaded = load_checkpoint(tmp_path / 'p')
+    assert loaded.architecture == predictor.architecture
+    x = np.stack([episodes[0].features()[k:k + 6] for k in range(5)])
+    np.testing.assert_allclose(loaded.predict(x), predictor.predict(x), rtol=1e-12)
+    # A plain network keeps no scale, and a scale without residual is refused by name.
+    plain, _ = train(episodes, index, Architecture(window=6),
+                     TrainConfig(epochs=1, standardize_change=True))
+    assert plain.architecture.change_scale is None
+    with pytest.raises(ConfigError, match='change_scale'):
+        Architecture(change_scale=(1.0, 1.0, 1.0, 1.0))
+
+
 def test_early_stopping_keeps_the_best_validation_epoch():
     episodes = toy_episodes()
     index = windows(episodes, 6)
@@ -161,6 +185,31 @@ def test_dataset_scenarios_vary_and_stay_agronomic():
         assert 14 <= s.day_temp_c[0] < s.day_temp_c[1] <= 23 and 80 <= s.rh_max_pct <= 90
         assert datetime.strptime(s.start, '%Y-%m-%d')
     assert len({s.night_temp_c for s in scenarios}) == 9
+
+
+def test_excitation_episodes_cover_the_input_box_within_the_limits():
+    from dataclasses import replace
+
+    from greenhouse_ros.control import InputLimits
+    from greenhouse_ros.learning.dataset import plan_scenarios, run_episode
+    plain = plan_scenarios(['synthetic'], days=40, seed=1)
+    mixed = plan_scenarios(['synthetic'], days=40, seed=1, excitation=True)
+    assert [s for s in mixed if s.policy == 'mpc'] == plain   # the MPC episodes are unchanged
+    extra = [s for s in mixed if s.policy == 'excitation']
+    assert [s.episode_id for s in extra] == [f'{s.episode_id}-x' for s in plain]
+    episode = run_episode(replace(extra[3], days=4.0))
+    u, limits = episode.u[:-1], InputLimits()
+    assert np.all(u >= 0) and np.all(u <= limits.upper + 1e-12)
+    assert np.all(np.abs(np.diff(u, axis=0)) <= limits.rate + 1e-9)
+    # Every input visits most of its range, not just the neighbourhood of one level.
+    assert np.all(u.max(axis=0) - u.min(axis=0) > 0.6 * limits.upper)
+    night = episode.d[:-1, 0] < 10.0
+    after_dusk = night & np.r_[False, night[:-1]]
+    assert np.all(np.diff(u[:, 0])[after_dusk[1:]] <= 1e-12)   # no CO2 increase at night
+    # Outdoor CO2 varies (a record's constant 400 ppm would teach the network nothing of it).
+    from greenhouse_ros.weather.conversions import co2_ppm_to_density
+    ppm = episode.d[:, 1] / co2_ppm_to_density(episode.d[:, 2], 1.0)
+    assert 330 - 1e-9 <= ppm.min() and ppm.max() <= 720 + 1e-9 and np.ptp(ppm) > 40
 
 
 def test_dataset_generation_resumes_without_duplicating_episodes(tmp_path):
