@@ -107,6 +107,10 @@ class MPCConfig:
     Levenberg-Marquardt damping of the step; the optimum does not change)."""
     parallel_threads: int = 1
     """Threads that evaluate the horizon's stages of a lifted network model at once."""
+    move_weight: float = 0.0
+    """Quadratic penalty on the plan's input moves (each divided by u_max), in units of the
+    normalised objective: smoother plans (a network's optimum can zigzag the inputs). 0: the
+    paper's objective (README, "Solvers", for what it changed)."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',
@@ -127,6 +131,7 @@ class MPCConfig:
         require(isinstance(self.sqp_iterations, int) and self.sqp_iterations >= 1,
                 'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
         require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')
+        require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
         require(isinstance(self.parallel_threads, int) and self.parallel_threads >= 1,
                 'parallel_threads', self.parallel_threads, 'an integer >= 1')
 
@@ -188,6 +193,8 @@ class EconomicMPC:
         p = ca.vertcat(z0, ca.vec(d), y1_now)
         g = ca.vertcat(ca.vec(moves), *defects, ca.vec(soft))
         f = (cost + penalty) / scale
+        if c.move_weight:   # moves within the plan; the first one is rate-limited only
+            f += c.move_weight * ca.sumsqr(w[:, 1:] - w[:, :-1])
         options: dict[str, Any] = {'print_time': False, 'error_on_fail': False,
                                    'expand': c.expand}
         if self._lift_outputs:
@@ -276,9 +283,12 @@ class EconomicMPC:
         damping = np.r_[np.full(n_regularized, self.config.regularization),
                         np.zeros(x.numel() - n_regularized)]
         lam_f, lam_g = ca.MX.sym('lam_f'), ca.MX.sym('lam_g', g.numel())
-        value = ca.triu(lam_f * hessian + ca.diag(ca.DM(damping)))
-        return ca.Function('gauss_newton_hessian', [x, p, lam_f, lam_g], [value],
-                           ['x', 'p', 'lam_f', 'lam_g'], ['triu_hess_gamma_x_x'])
+        value = lam_f * hessian + ca.diag(ca.DM(damping))
+        # IPOPT reads the upper triangle; sqpmethod wants the whole (symmetric) matrix.
+        upper = self.config.solver == 'ipopt'
+        return ca.Function('gauss_newton_hessian', [x, p, lam_f, lam_g],
+                           [ca.triu(value) if upper else value], ['x', 'p', 'lam_f', 'lam_g'],
+                           ['triu_hess_gamma_x_x' if upper else 'hess_gamma_x_x'])
 
     def reset(self) -> None:
         """Forget the warm start and the history (a new season)."""

@@ -91,6 +91,20 @@ def test_single_and_multiple_shooting_agree_on_the_first_move():
     assert np.abs(moves[0] - moves[1]).max() < 1e-4, moves
 
 
+def test_move_weight_smooths_the_plan():
+    y = VanHentenPlant().output(np.array([0.05, 1e-3, 14.0, 0.009]))
+    measurement = Measurement(0, y, np.array([0.3, 1.0, 40.0]))
+    forecast = WEATHER.forecast(40, 12)
+    roughness = []
+    for weight in (0.0, 10.0):
+        config = MPCConfig(horizon=12, move_weight=weight)
+        mpc = EconomicMPC(VanHentenPrediction(), config)
+        u, status = mpc.act(measurement, forecast)
+        assert status.ok, status.reason
+        roughness.append(float(np.sum(np.diff(mpc._plan / config.limits.upper[:, None]) ** 2)))
+    assert roughness[1] < 0.5 * roughness[0], roughness
+
+
 def test_warm_start_needs_fewer_iterations():
     mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=24))
     trajectory = run_closed_loop(mpc, WEATHER, steps=12)
@@ -99,7 +113,7 @@ def test_warm_start_needs_fewer_iterations():
 
 @pytest.mark.parametrize('field, value', [
     ('horizon', 0), ('horizon', 2.5), ('q_y', -1.0), ('shooting', 'triple'),
-    ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0),
+    ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0), ('move_weight', -1.0),
 ])
 def test_bad_configuration_names_the_field(field, value):
     with pytest.raises(ConfigError, match=f'{field}={value!r}'):
