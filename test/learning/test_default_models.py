@@ -34,3 +34,33 @@ def test_shipped_model_beats_persistence_on_an_unseen_episode(arch, unseen_episo
     # Temperature and humidity, the climate the controller must keep, are predicted better.
     for j in (2, 3):
         assert result.rmse_physical[j] < result.persistence_rmse_physical[j], result
+
+
+@pytest.fixture(scope='module')
+def measured_co2_episode():
+    # The MPC on synthetic weather whose outdoor CO2 varies as in a measured record (WUR 2014
+    # spans 343-702 ppm), where KNMI-trained networks used to see a constant 400 ppm.
+    import numpy as np
+
+    from greenhouse_ros.closed_loop import run_closed_loop
+    from greenhouse_ros.learning.dataset import Episode, vary_outdoor_co2
+    from greenhouse_ros.wiring import make_controller, make_weather
+    weather = vary_outdoor_co2(make_weather('synthetic', days=2.0), seed=11)
+    trajectory = run_closed_loop(make_controller('mpc'), weather)
+    u = trajectory.u.copy()
+    u[-1] = u[-2]
+    assert np.ptp(trajectory.d[:, 1]) > 5e-5   # the outdoor CO2 does vary
+    return Episode(d=trajectory.d, u=u, y=trajectory.y)
+
+
+@pytest.mark.parametrize('arch', ['gru', 'lstm'])
+def test_shipped_model_predicts_growth_under_varying_outdoor_co2(arch, measured_co2_episode):
+    predictor = load_default(arch)
+    episode = measured_co2_episode
+    result = evaluate(predictor, [episode], windows([episode], predictor.architecture.window))
+    # Every output, dry weight included (the economic objective), beats persistence; the
+    # climate by a wide margin.
+    for j in range(4):
+        assert result.rmse_physical[j] < result.persistence_rmse_physical[j], result
+    for j in (1, 2, 3):
+        assert result.rmse_physical[j] < result.persistence_rmse_physical[j] / 2.5, result
