@@ -52,6 +52,16 @@ _QUIET_QP: dict[str, dict[str, Any]] = {
 }
 
 
+def _qp_options(c: MPCConfig) -> dict[str, Any]:
+    """The QP solver's options: quiet, and HiGHS bounded in time (once, on paper-week, a
+    GRU18 QP of HiGHS never returned; a limit turns that into a failed step and a fallback)."""
+    options = {key: dict(value) if isinstance(value, dict) else value
+               for key, value in _QUIET_QP.get(c.qp_solver, {}).items()}
+    if c.qp_solver == 'highs':
+        options['highs']['time_limit'] = c.max_wall_time_s
+    return options
+
+
 @runtime_checkable
 class WindowModel(Protocol):
     """A prediction model that maps a window of feature columns (u, y, d; 11 rows, `window`
@@ -219,7 +229,7 @@ class EconomicMPC:
                 'tol_du': c.tol, 'print_header': False, 'print_iteration': False,
                 'print_status': False, 'hessian_approximation': 'exact',
                 'max_iter_ls': c.line_search_steps,
-                'qpsol_options': {'error_on_fail': False, **_QUIET_QP.get(c.qp_solver, {})}})
+                'qpsol_options': {'error_on_fail': False, **_qp_options(c)}})
             if c.hessian == 'exact':
                 options['convexify_strategy'] = 'regularize'
         self._solver = ca.nlpsol('economic_mpc', 'ipopt' if c.solver == 'ipopt' else
