@@ -52,13 +52,18 @@ _QUIET_QP: dict[str, dict[str, Any]] = {
 }
 
 
+HIGHS_QP_ITERATIONS = 10_000
+"""Iteration limit of one HiGHS QP. On paper-week one GRU18 QP never returned (13 minutes at
+full CPU); with the limit that QP fails and the fallback chain decides. (HiGHS's time_limit
+would not do: it counts the time of every solve since the solver was made.)"""
+
+
 def _qp_options(c: MPCConfig) -> dict[str, Any]:
-    """The QP solver's options: quiet, and HiGHS bounded in time (once, on paper-week, a
-    GRU18 QP of HiGHS never returned; a limit turns that into a failed step and a fallback)."""
+    """The QP solver's options: quiet, and HiGHS bounded in iterations."""
     options = {key: dict(value) if isinstance(value, dict) else value
                for key, value in _QUIET_QP.get(c.qp_solver, {}).items()}
     if c.qp_solver == 'highs':
-        options['highs']['time_limit'] = c.max_wall_time_s
+        options['highs']['qp_iteration_limit'] = HIGHS_QP_ITERATIONS
     return options
 
 

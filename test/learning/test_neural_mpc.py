@@ -96,3 +96,17 @@ def test_non_finite_network_output_is_a_failure_not_a_move(weather):
     bad_history = Measurement(0, np.array([15.0, np.inf, 15.0, 70.0]), np.zeros(3))
     u, status = mpc.act(bad_history, weather.forecast(0, SHORT))
     assert not status.ok and np.all(np.isfinite(u)), status
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_a_qp_that_never_returned_now_ends_within_its_iteration_limit(shared_weather):
+    # Step 301 of GRU18 on paper-week (shipped GRU of this commit): HiGHS never returned from
+    # that QP (13 minutes at full CPU) before HIGHS_QP_ITERATIONS; the step must now end, its
+    # QP failing into the fallback chain or solving, and the loop must go on.
+    from datetime import datetime
+    weather = make_weather(str(shared_weather / 'WurGlas2014' / 'outdoorWeatherWurGlas2014.csv'),
+                           start=datetime(2014, 1, 10), days=7)
+    trajectory = run_closed_loop(make_controller('gru', horizon=18), weather, steps=305,
+                                 forecast_steps=18)
+    assert trajectory.steps == 305 and np.all(np.isfinite(trajectory.u[:305]))
