@@ -23,7 +23,8 @@ from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
 from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.scenarios import load_scenario, ScenarioConfig
-from greenhouse_ros.scores import markdown_table, score, Scores, write_scores_json
+from greenhouse_ros.scores import (markdown_table, read_scores_json, score, Scores,
+                                   write_scores_json)
 from greenhouse_ros.wiring import controller_name, make_controller, NEURAL, scenario_name
 
 HORIZONS = (6, 12, 18, 24, 30)
@@ -71,9 +72,10 @@ def main(args: argparse.Namespace) -> int:
         if args.days is not None:
             scenario = ScenarioConfig(**{**vars(scenario), 'days': args.days})
         out = args.out / scenario.name
-        trajectories = [_run_or_load(family, horizon, scenario, out, args)
-                        for family, horizon in runs]
-        rows = [score(t) for t in trajectories]
+        runs_done = [_run_or_load(family, horizon, scenario, out, args)
+                     for family, horizon in runs]
+        trajectories = [trajectory for trajectory, _ in runs_done]
+        rows = [scores for _, scores in runs_done]
         text = table_markdown(scenario, rows)
         (out / 'table5.md').write_text(text)
         (out / 'table5.json').write_text(json.dumps(table_json(scenario, rows), indent=1) + '\n')
@@ -87,14 +89,17 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _run_or_load(family: str, horizon: int, scenario: ScenarioConfig, out: Path,
-                 args: argparse.Namespace) -> Trajectory:
+                 args: argparse.Namespace) -> tuple[Trajectory, Scores]:
+    """A run and its scores, read back when its folder holds both (the CSV carries no solve
+    times or fallbacks, so the scores come from its scores.json)."""
     from tqdm import tqdm
     folder = out / controller_name(family, horizon)
     weather = scenario.make_weather()
     if (folder / 'trajectory.csv').is_file() and (folder / 'scores.json').is_file():
-        return Trajectory.read_csv(folder / 'trajectory.csv',
-                                   controller=controller_name(family, horizon),
-                                   scenario=scenario_name(weather))
+        return (Trajectory.read_csv(folder / 'trajectory.csv',
+                                    controller=controller_name(family, horizon),
+                                    scenario=scenario_name(weather)),
+                read_scores_json(folder / 'scores.json'))
     controller = make_controller(family, horizon=horizon, backend=args.backend)
     folder.mkdir(parents=True, exist_ok=True)
     label = f'{controller.name} {scenario.name}'
@@ -108,9 +113,10 @@ def _run_or_load(family: str, horizon: int, scenario: ScenarioConfig, out: Path,
         trajectory = run_closed_loop(controller, weather, forecast_steps=horizon,
                                      scenario=scenario_name(weather), progress=progress)
     print(f'{label}: {time.perf_counter() - t0:.0f} s', file=sys.stderr)
+    scores = score(trajectory)
     trajectory.write_csv(folder / 'trajectory.csv')
-    write_scores_json(score(trajectory), folder / 'scores.json')
-    return trajectory
+    write_scores_json(scores, folder / 'scores.json')
+    return trajectory, scores
 
 
 def table_markdown(scenario: ScenarioConfig, rows: list[Scores]) -> str:

@@ -57,6 +57,12 @@ def write_scores_json(scores: Scores, path: str | Path) -> None:
     Path(path).write_text(json.dumps(data, indent=2) + '\n')
 
 
+def read_scores_json(path: str | Path) -> Scores:
+    """A scores.json written by write_scores_json (null read back as NaN)."""
+    data = json.loads(Path(path).read_text())
+    return Scores(**{k: (math.nan if v is None else v) for k, v in data.items()})
+
+
 def _days(trajectory: Trajectory) -> np.ndarray:
     return np.arange(len(trajectory)) * trajectory.step_s / 86400.0
 

@@ -53,3 +53,7 @@ def test_bench_table_writes_ours_beside_the_papers_and_resumes(tmp_path, capsys)
     again = json.loads((folder / 'table5.json').read_text())
     assert [r['epi_hfl_m2'] for r in again['ours']] == pytest.approx(
         [r['epi_hfl_m2'] for r in data['ours']], rel=1e-9)
+    # ... with the solve times and fallbacks of the original runs, which the CSV lacks.
+    for key in ('solve_time_median_ms', 'solve_time_total_s', 'fallback_pct'):
+        assert [r[key] for r in again['ours']] == [r[key] for r in data['ours']], key
+    assert all(r['solve_time_total_s'] > 0 for r in again['ours'])
