@@ -30,7 +30,7 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                              'paper, --no-residual); the same parameters either way')
     parser.add_argument('--standardize-change', action=argparse.BooleanOptionalAction,
                         default=False,
-                        help='residual only: scale each output\'s change by its standard '
+                        help="residual only: scale each output's change by its standard "
                              'deviation and weigh the loss alike, so that slow dry weight '
                              'counts as much as temperature (the shipped models use it)')
 

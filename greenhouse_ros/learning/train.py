@@ -16,7 +16,6 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 import torch
-from torch import nn
 
 from greenhouse_ros.errors import require
 from greenhouse_ros.learning.checkpoints import Predictor

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -59,8 +59,9 @@ def write_scores_json(scores: Scores, path: str | Path) -> None:
 
 def read_scores_json(path: str | Path) -> Scores:
     """A scores.json written by write_scores_json (null read back as NaN)."""
-    data = json.loads(Path(path).read_text())
-    return Scores(**{k: (math.nan if v is None else v) for k, v in data.items()})
+    data: dict[str, Any] = json.loads(Path(path).read_text())
+    fields: dict[str, Any] = {k: (math.nan if v is None else v) for k, v in data.items()}
+    return Scores(**fields)
 
 
 def _days(trajectory: Trajectory) -> np.ndarray:
