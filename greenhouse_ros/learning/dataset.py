@@ -17,7 +17,7 @@ in the input box, each held for a random 1 to 12 h and reached within the rate l
 Excitation episodes also vary the outdoor CO2: KNMI records carry none and their loader fills a
 constant 400 ppm, so a network trained on them alone never learns what outdoor CO2 does (through
 ventilation) and meets measured records such as WUR 2014 (343-702 ppm) far outside its inputs'
-range, a shift that alone took its one-step temperature error from 0.09 to 0.9 °C.
+range: that shift alone made its one-step temperature error 0.9 °C instead of 0.09 °C.
 
 On disk: DIR/manifest.json (scenarios and generation settings) and one compressed NPZ per
 episode, DIR/episodes/<id>.npz with arrays d (T, 4), u (T, 3), y (T, 4) at 900 s, where row t

@@ -102,10 +102,10 @@ def test_short_history_is_padded_with_its_oldest_column():
 
 def test_warnings_name_the_feature_outside_the_training_range():
     model = NeuralPrediction(load_default('gru'))
-    history = History(y=np.array([[50.0, 600, 45.0, 70]]), u=np.zeros((1, 3)),
+    history = History(y=np.array([[50.0, 600, 55.0, 70]]), u=np.zeros((1, 3)),
                       d=np.array([[100.0, 7e-4, 5, 6e-3]]))
     warnings = model.warnings(history, np.tile([100.0, 7e-4, 5, 6e-3], (24, 1)))
-    assert len(warnings) == 1 and warnings[0].startswith('y_temp=45 >'), warnings
+    assert len(warnings) == 1 and warnings[0].startswith('y_temp=55 >'), warnings
     forecast = np.tile([100.0, 7e-4, 5, 6e-3], (24, 1))
     forecast[10, 2] = -30.0
     history = History(y=np.array([[50.0, 600, 18.0, 70]]), u=np.zeros((1, 3)),
