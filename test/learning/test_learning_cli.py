@@ -60,7 +60,9 @@ def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path):
     import signal
     import time
     out = tmp_path / 'data'
-    args = [EXE, 'dataset', '--weather', 'synthetic', '--days', '1', '--limit', '6', '--out',
+    # Nine episodes: enough left after the first one that the run cannot end before the
+    # signal does, even on a loaded machine.
+    args = [EXE, 'dataset', '--weather', 'synthetic', '--days', '1', '--limit', '9', '--out',
             str(out), '--jobs', '2']
     process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     episodes = out / 'episodes'
@@ -73,9 +75,9 @@ def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path):
     assert process.returncode == 130
     assert time.monotonic() - t0 < 10, 'workers must stop at once, not finish their episodes'
     kept = {p.name for p in episodes.glob('*.npz')}
-    assert kept and len(kept) < 6 and not any('partial' in name for name in kept)
+    assert kept and len(kept) < 9 and not any('partial' in name for name in kept)
     resumed = run(*args[1:])
-    assert f'generated {6 - len(kept)} episodes' in resumed.stdout
+    assert f'generated {9 - len(kept)} episodes' in resumed.stdout
 
 
 def test_ctrl_c_stops_simulate_even_inside_ipopt(tmp_path):
