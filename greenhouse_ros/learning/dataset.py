@@ -45,6 +45,7 @@ from greenhouse_ros.learning._parallel import parallel_map
 from greenhouse_ros.plant.plant import X0
 from greenhouse_ros.weather import load_weather, NIGHT_RADIATION, synthetic_weather, Weather
 from greenhouse_ros.weather.conversions import co2_ppm_to_density
+from greenhouse_ros.weather.synthetic import ar1
 
 FEATURES = ('u_co2', 'u_vent', 'u_heat', 'y_dw', 'y_co2', 'y_temp', 'y_rh',
             'd_rad', 'd_co2', 'd_temp', 'd_hum')
@@ -223,11 +224,7 @@ def vary_outdoor_co2(weather: Weather, seed: int) -> Weather:
     """The same weather with a randomly varying outdoor CO2 (OUTDOOR_CO2_PPM), in kg m-3."""
     rng = np.random.default_rng(seed)
     low, high, spread, (floor, ceiling) = OUTDOOR_CO2_PPM
-    n, rho = len(weather), 0.98
-    noise = np.empty(n)
-    noise[0] = rng.standard_normal()
-    for k in range(1, n):
-        noise[k] = rho * noise[k - 1] + np.sqrt(1 - rho ** 2) * rng.standard_normal()
+    noise = ar1(rng, len(weather), 0.98)
     ppm = np.clip(rng.uniform(low, high) + spread * noise, floor, ceiling)
     d = weather.d.copy()
     d[:, 1] = co2_ppm_to_density(d[:, 2], ppm)

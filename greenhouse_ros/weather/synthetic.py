@@ -62,7 +62,7 @@ def _monthly(table: tuple[float, ...] | NDArray, day_of_year: NDArray) -> NDArra
                      np.r_[values[-1], values, values[0]])
 
 
-def _ar1(rng: np.random.Generator, n: int, rho: float) -> NDArray[np.float64]:
+def ar1(rng: np.random.Generator, n: int, rho: float) -> NDArray[np.float64]:
     """Unit-variance AR(1) sequence."""
     z = rng.standard_normal(n)
     out = np.empty(n)
@@ -136,14 +136,14 @@ def _generate_year(year: int, seed: int, step_s: float,
 
     # --- radiation: clear sky x daily cloudiness x passing clouds ---
     clearness_day = np.clip(_monthly(t['CLEARNESS_MEAN'], day_mid_doy)
-                            + _DAY_CLOUD_STD * _ar1(rng, n_days, _DAY_CLOUD_CORRELATION),
+                            + _DAY_CLOUD_STD * ar1(rng, n_days, _DAY_CLOUD_CORRELATION),
                             0.05, 1.0)
-    clouds = _monthly(t['CLEARNESS_SPREAD'], day_of_year) * _ar1(rng, n, _STEP_CLOUD_CORRELATION)
+    clouds = _monthly(t['CLEARNESS_SPREAD'], day_of_year) * ar1(rng, n, _STEP_CLOUD_CORRELATION)
     clearness = np.clip(clearness_day[day_index] + clouds, 0.03, 1.0)
     radiation = clearness * clear_sky_radiation(day_of_year, hour_utc)
 
     # --- temperature: monthly climate + fronts (zero mean in each month) + diurnal cycle ---
-    fronts_day = _monthly(t['TEMP_FRONT_STD_C'], day_mid_doy) * _ar1(
+    fronts_day = _monthly(t['TEMP_FRONT_STD_C'], day_mid_doy) * ar1(
         rng, n_days, _DAY_FRONT_CORRELATION)
     fronts = np.interp(day_of_year, day_mid_doy, fronts_day)
     dates = [year0 + timedelta(days=i) for i in range(n_days)]
@@ -158,7 +158,7 @@ def _generate_year(year: int, seed: int, step_s: float,
 
     # --- humidity: drier when the day warms up, moister in cold fronts ---
     rh = (_monthly(t['RH_MEAN_PCT'], day_of_year) - _RH_PER_DEGREE * diurnal
-          + _RH_NOISE_PCT * _ar1(rng, n, 0.95))
+          + _RH_NOISE_PCT * ar1(rng, n, 0.95))
     rh = np.clip(rh, 20.0, 100.0)
 
     # --- CO2: about 400 ppm, a little higher at night (respiration, stable air) ---
