@@ -29,8 +29,12 @@ SUCCESS = ('Solve_Succeeded', 'Solved_To_Acceptable_Level')
 COLD_RTI_CALLS = 10
 """Real-time iteration calls (of `sqp_iterations` QP steps each) when there is no warm start."""
 RTI_SUCCESS = SUCCESS + ('Maximum_Iterations_Exceeded', 'Search_Direction_Becomes_Too_Small')
-"""A real-time iteration stops after its QP steps by design, or when a step changes nothing:
-both are its normal outcomes."""
+"""A real-time iteration stops after its QP steps by design, or when a later step changes
+nothing: both are its normal outcomes, provided it moved at all (see `RTI_NO_STEP`)."""
+RTI_NO_STEP = 'no step: the QP failed or the line search rejected its step'
+"""Reason of a real-time iteration that returned its starting point unchanged. sqpmethod takes
+a zero step when the QP solver fails and still reports its iteration limit, so this is checked
+on the iterate itself."""
 SOLVERS = ('ipopt', 'rti')
 HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
 
@@ -56,6 +60,13 @@ HIGHS_QP_ITERATIONS = 10_000
 """Iteration limit of one HiGHS QP. On paper-week one GRU18 QP never returned (13 minutes at
 full CPU); with the limit that QP fails and the fallback chain decides. (HiGHS's time_limit
 would not do: it counts the time of every solve since the solver was made.)"""
+HIGHS_FEASIBILITY_TOLERANCE = 1e-3
+"""Primal and dual feasibility tolerance of a HiGHS QP, in the NLP's scaled units (inputs over
+u_max, outputs over their training span). At HiGHS's default 1e-7 its QP solver claimed
+optimality with residuals of 1e-4 and then declared most neural QPs a 'Solve error', so
+sqpmethod took no step: on one day of season-40 GRU24 kept its previous plan on 84 of 96 steps.
+At 1e-3 every QP of that day was accepted; each real-time iteration re-linearises, so the
+residual of one step does not accumulate."""
 
 
 def _qp_options(c: MPCConfig) -> dict[str, Any]:
@@ -63,7 +74,9 @@ def _qp_options(c: MPCConfig) -> dict[str, Any]:
     options = {key: dict(value) if isinstance(value, dict) else value
                for key, value in _QUIET_QP.get(c.qp_solver, {}).items()}
     if c.qp_solver == 'highs':
-        options['highs']['qp_iteration_limit'] = HIGHS_QP_ITERATIONS
+        options['highs'].update({'qp_iteration_limit': HIGHS_QP_ITERATIONS,
+                                 'primal_feasibility_tolerance': HIGHS_FEASIBILITY_TOLERANCE,
+                                 'dual_feasibility_tolerance': HIGHS_FEASIBILITY_TOLERANCE})
     return options
 
 
@@ -332,13 +345,15 @@ class EconomicMPC:
             z0 = np.asarray(self.prediction.initial_condition(history), float)
             if not np.all(np.isfinite(z0)):
                 raise _SolveFailed('non-finite initial condition', 0)
-            solution, reason, iterations = self._solve(
-                self._arguments(z0, d_fc, measurement.y, u_prev, night))
+            arguments = self._arguments(z0, d_fc, measurement.y, u_prev, night)
+            solution, reason, iterations = self._solve(arguments)
             x_opt = np.asarray(solution['x'], dtype=float).ravel()
             if reason not in (SUCCESS if self.config.solver == 'ipopt' else RTI_SUCCESS):
                 raise _SolveFailed(reason, iterations)
             if not np.all(np.isfinite(x_opt)):
                 raise _SolveFailed('non-finite solution', iterations)
+            if self.config.solver == 'rti' and np.array_equal(x_opt, arguments['x0']):
+                raise _SolveFailed(RTI_NO_STEP, iterations)
             if time.perf_counter() - t0 > self.config.max_wall_time_s:
                 raise _SolveFailed(f'time budget {self.config.max_wall_time_s:g} s exceeded',
                                    iterations)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from greenhouse_ros.closed_loop import run_closed_loop
-from greenhouse_ros.control import EconomicMPC, MPCConfig
+from greenhouse_ros.control import economic_mpc, EconomicMPC, MPCConfig
 from greenhouse_ros.control.base import ControlStatus, Measurement
 from greenhouse_ros.control.constraints import InputLimits
 from greenhouse_ros.learning.default_models import load_default
@@ -67,7 +67,31 @@ def test_neural_controllers_respect_bounds_and_rate_limits_on_every_step(name, w
     for k in range(16):
         night = weather.d[k, 0] < NIGHT_RADIATION
         assert limits.admissible(trajectory.u[k], _applied(trajectory, k), bool(night)), k
-    assert np.mean(trajectory.ok[:-1]) > 0.9   # the neural MPC itself decided
+    # The neural MPC itself decided every move: each real-time iteration took a step.
+    assert np.all(trajectory.ok[:-1]), [trajectory.status[k] for k in range(16)]
+
+
+def test_a_real_time_iteration_that_takes_no_step_is_a_failure(weather, monkeypatch):
+    # Held to 1e-10, HiGHS declares its QP a 'Solve error'; sqpmethod then returns its starting
+    # point and reports only its iteration limit, which alone would read as a normal outcome.
+    monkeypatch.setattr(economic_mpc, 'HIGHS_FEASIBILITY_TOLERANCE', 1e-10)
+    mpc = EconomicMPC(NeuralPrediction(load_default('gru')),
+                      replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0))
+    measurement = Measurement(0, np.array([15.0, 700.0, 15.0, 70.0]), np.zeros(3))
+    u, status = mpc.act(measurement, weather.forecast(0, SHORT))
+    assert not status.ok and status.reason == economic_mpc.RTI_NO_STEP, status
+    assert status.fallback == 'hold' and np.allclose(u, 0.0)
+
+
+@pytest.mark.slow
+def test_every_real_time_iteration_moves_on_a_warm_day_of_season_40(shared_weather):
+    # 2014-03-04 on the WUR trace: at HiGHS's default feasibility tolerance most of these QPs
+    # ended in 'Solve error' and GRU24 held its previous plan on 84 of 96 steps.
+    from datetime import datetime
+    weather = make_weather(str(shared_weather / 'WurGlas2014' / 'outdoorWeatherWurGlas2014.csv'),
+                           start=datetime(2014, 3, 4, 8), days=0.25)
+    trajectory = run_closed_loop(make_controller('gru', horizon=24), weather, steps=24)
+    assert np.all(trajectory.ok[:-1]), [trajectory.status[k] for k in range(24)]
 
 
 def test_failed_neural_solve_falls_back_to_the_van_henten_mpc_then_the_rule(weather):
