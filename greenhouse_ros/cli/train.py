@@ -33,13 +33,17 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                         help="residual only: scale each output's change by its standard "
                              'deviation and weigh the loss alike, so that slow dry weight '
                              'counts as much as temperature (the shipped models use it)')
+    parser.add_argument('--output-weights', type=float, nargs=4, default=(1.0, 1.0, 1.0, 1.0),
+                        metavar=('DW', 'CO2', 'TEMP', 'RH'),
+                        help="factor on each output's squared error (default 1 1 1 1)")
 
 
 def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
     overrides = {k: v for k, v in (('epochs', args.epochs), ('lr', args.lr)) if v is not None}
     preset = TrainConfig.paper if args.preset == 'paper' else TrainConfig.ours
     return preset(**overrides, max_train_windows=args.max_train_windows, seed=args.seed,
-                  device=args.device, standardize_change=args.standardize_change, **fixed)
+                  device=args.device, standardize_change=args.standardize_change,
+                  output_weights=tuple(args.output_weights), **fixed)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -49,6 +49,10 @@ class TrainConfig:
     standardize_change: bool = False
     """Residual networks: fit Architecture.change_scale (the standard deviation of each
     output's one-step change on the training windows) and measure the loss in those units."""
+    output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """Factor on each output's squared error (dry weight, CO2, temperature, humidity): more
+    weight on dry weight asks for its small responses (e.g. to heating at night) to be right,
+    which the economic objective sums over the horizon."""
 
     def __post_init__(self) -> None:
         require(self.epochs >= 1, 'epochs', self.epochs, '>= 1')
@@ -56,6 +60,8 @@ class TrainConfig:
         require(self.lr > 0, 'lr', self.lr, '> 0')
         require(0 <= self.validation_fraction < 0.5, 'validation_fraction',
                 self.validation_fraction, 'in [0, 0.5)')
+        require(len(self.output_weights) == 4 and all(w > 0 for w in self.output_weights),
+                'output_weights', self.output_weights, 'four values > 0')
 
     @classmethod
     def paper(cls, **overrides: object) -> TrainConfig:
@@ -218,10 +224,11 @@ def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Archi
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.StepLR(optimiser, step_size=config.lr_step_epochs,
                                                 gamma=config.lr_gamma)
-    # Mean squared error, per output in units of its change_scale when there is one.
+    # Mean squared error, per output in units of its change_scale when there is one, times
+    # the output's weight.
     weight = torch.ones(architecture.n_outputs) if architecture.change_scale is None else \
         torch.tensor(architecture.change_scale, dtype=torch.float32) ** -2
-    weight = weight.to(device)
+    weight = (weight * torch.tensor(config.output_weights, dtype=torch.float32)).to(device)
 
     def loss_fn(predicted: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         return torch.mean((predicted - target) ** 2 * weight)

@@ -13,8 +13,8 @@ from greenhouse_ros.learning.checkpoints import (load_checkpoint, load_state_dic
 from greenhouse_ros.learning.dataset import Episode, FEATURES
 from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
 from greenhouse_ros.learning.scaling import MinMaxScaler
-from greenhouse_ros.learning.train import (evaluate, fit_scalers, fold_split, rollout_rmse,
-                                           train, TrainConfig, windows)
+from greenhouse_ros.learning.train import (_rows, evaluate, fit_scalers, fold_split,
+                                           rollout_rmse, train, TrainConfig, windows)
 
 
 def toy_episodes(lengths=(60, 45, 80), seed=0):
@@ -247,3 +247,26 @@ def test_residual_network_has_the_papers_parameters_and_starts_at_persistence():
             p.zero_()
         x = torch.rand(3, 6, 11)
         np.testing.assert_allclose(ours.eval()(x).numpy(), x[:, -1, 3:7].numpy())
+
+
+def test_output_weights_scale_each_outputs_share_of_the_loss():
+    episodes = toy_episodes()
+    index = windows(episodes, 6)
+    base = dict(epochs=2, batch=16, lr=3e-3)
+    _, plain = train(episodes, index, Architecture(window=6), TrainConfig(**base))
+    # A common factor multiplies the loss and leaves Adam's steps (nearly) as they were.
+    _, tripled = train(episodes, index, Architecture(window=6),
+                       TrainConfig(**base, output_weights=(3.0, 3.0, 3.0, 3.0)))
+    np.testing.assert_allclose(tripled.train_loss, 3 * np.array(plain.train_loss), rtol=1e-3)
+    # The validation loss is each output's squared error (scaled units) times its weight.
+    weights = (5.0, 1.0, 2.0, 0.5)
+    config = TrainConfig(**base, validation_fraction=0.2, output_weights=weights)
+    predictor, history = train(episodes, index, Architecture(window=6), config)
+    held_out = index[len(index) - int(round(len(index) * 0.2)):]
+    x, target, _ = _rows(episodes, held_out, 6)
+    error = predictor.target_scaler.transform(predictor.predict(x)) - \
+        predictor.target_scaler.transform(target)
+    expected = np.mean(error ** 2 * np.array(weights))
+    assert history.validation_loss[history.best_epoch] == pytest.approx(expected, rel=1e-4)
+    with pytest.raises(ConfigError, match='output_weights'):
+        TrainConfig(output_weights=(1.0, 0.0, 1.0, 1.0))
