@@ -2,6 +2,7 @@
 
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -9,6 +10,7 @@ from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import economic_mpc, EconomicMPC, MPCConfig
 from greenhouse_ros.control.base import ControlStatus, Measurement
 from greenhouse_ros.control.constraints import InputLimits
+from greenhouse_ros.control.prediction import History
 from greenhouse_ros.learning.default_models import load_default
 from greenhouse_ros.learning.neural_prediction import NeuralPrediction
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
@@ -134,3 +136,45 @@ def test_a_qp_that_never_returned_now_ends_within_its_iteration_limit(shared_wea
     trajectory = run_closed_loop(make_controller('gru', horizon=18), weather, steps=305,
                                  forecast_steps=18)
     assert trajectory.steps == 305 and np.all(np.isfinite(trajectory.u[:305]))
+
+
+def test_single_and_multiple_shooting_pose_the_same_neural_nlp(recorded, weather):
+    # A converged comparison of first moves is out of reach (the neural NLP is non-convex
+    # and neither IPOPT nor the SQP converge tightly in test time), so compare the NLPs
+    # themselves: the same plan gives the same objective and soft constraints, the lifted
+    # outputs of the roll-out close every defect, and the hand-composed Jacobian of the
+    # lifted constraints is the derivative of those constraints.
+    prediction, n = NeuralPrediction(load_default('gru')), SHORT
+    history = History(y=recorded.y[1:13], u=recorded.u[:12], d=recorded.d[1:13])
+    z0 = prediction.initial_condition(history)
+    forecast = weather.forecast(12, n)
+    rng = np.random.default_rng(3)
+    w = rng.uniform(0.2, 0.8, (3, n))
+    slacks = rng.uniform(0.0, 0.1, (5, n))
+    values = {}
+    for shooting in ('multiple', 'single'):
+        mpc = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=n, shooting=shooting))
+        p = mpc._arguments(z0, forecast, recorded.y[12], recorded.u[11],
+                           forecast[:, 0] < NIGHT_RADIATION)['p']
+        _, y = mpc._rollout(z0, w * mpc._u_max[:, None], forecast.T)
+        lifted = [] if shooting == 'single' else [
+            (np.asarray(y) / prediction.y_scale[:, None]).T.ravel()]
+        x = np.concatenate([w.T.ravel(), *lifted, slacks.T.ravel()])
+        f, g = (np.asarray(v, dtype=float).ravel()
+                for v in mpc._solver.get_function('nlp_fg')(x, p))
+        values[shooting] = (f, g, x, p, mpc)
+    (f_ms, g_ms, x_ms, p_ms, ms), (f_ss, g_ss, _, _, _) = values['multiple'], values['single']
+    np.testing.assert_allclose(f_ms, f_ss, rtol=1e-10)
+    np.testing.assert_allclose(g_ms[:3 * n], g_ss[:3 * n], atol=1e-12)           # moves
+    np.testing.assert_allclose(g_ms[3 * n:7 * n], 0.0, atol=1e-9)                 # defects
+    np.testing.assert_allclose(g_ms[7 * n:], g_ss[3 * n:], rtol=1e-9, atol=1e-12)  # soft
+    outputs = ms._solver.get_function('nlp_jac_fg')(x_ms, p_ms)
+    jacobian = next(np.asarray(ca.DM(v)) for v in outputs
+                    if ca.DM(v).shape == (g_ms.size, x_ms.size))
+    nlp_fg, step = ms._solver.get_function('nlp_fg'), 1e-6
+    for column in (0, 3 * n - 1, 3 * n + 2, 7 * n - 3):   # inputs and lifted temperatures
+        e = np.zeros_like(x_ms)
+        e[column] = step
+        difference = (np.asarray(nlp_fg(x_ms + e, p_ms)[1]) -
+                      np.asarray(nlp_fg(x_ms - e, p_ms)[1])).ravel() / (2 * step)
+        np.testing.assert_allclose(jacobian[:, column], difference, atol=1e-6)
