@@ -25,6 +25,8 @@ BACKENDS = {
     'l4casadi back-end, RTI': ('l4casadi', replace(NEURAL_MPC, parallel_threads=1)),
 }
 SOLVERS = {
+    'casadi, RTI, HiGHS at its own 1e-7 tolerance': ('casadi', replace(
+        NEURAL_MPC, qp_feasibility_tolerance=1e-7)),
     'casadi, RTI without line search': ('casadi', replace(NEURAL_MPC, line_search_steps=0)),
     'casadi, RTI 2 SQP steps': ('casadi', replace(NEURAL_MPC, sqp_iterations=2)),
     'casadi, RTI, OSQP': ('casadi', replace(NEURAL_MPC, qp_solver='osqp')),

@@ -60,23 +60,16 @@ HIGHS_QP_ITERATIONS = 10_000
 """Iteration limit of one HiGHS QP. On paper-week one GRU18 QP never returned (13 minutes at
 full CPU); with the limit that QP fails and the fallback chain decides. (HiGHS's time_limit
 would not do: it counts the time of every solve since the solver was made.)"""
-HIGHS_FEASIBILITY_TOLERANCE = 1e-3
-"""Primal and dual feasibility tolerance of a HiGHS QP, in the NLP's scaled units (inputs over
-u_max, outputs over their training span). At HiGHS's default 1e-7 its QP solver claimed
-optimality with residuals of 1e-4 and then declared most neural QPs a 'Solve error', so
-sqpmethod took no step: on one day of season-40 GRU24 kept its previous plan on 84 of 96 steps.
-At 1e-3 every QP of that day was accepted; each real-time iteration re-linearises, so the
-residual of one step does not accumulate."""
 
 
 def _qp_options(c: MPCConfig) -> dict[str, Any]:
-    """The QP solver's options: quiet, and HiGHS bounded in iterations."""
+    """The QP solver's options: quiet, and HiGHS bounded in iterations and tolerant."""
     options = {key: dict(value) if isinstance(value, dict) else value
                for key, value in _QUIET_QP.get(c.qp_solver, {}).items()}
     if c.qp_solver == 'highs':
         options['highs'].update({'qp_iteration_limit': HIGHS_QP_ITERATIONS,
-                                 'primal_feasibility_tolerance': HIGHS_FEASIBILITY_TOLERANCE,
-                                 'dual_feasibility_tolerance': HIGHS_FEASIBILITY_TOLERANCE})
+                                 'primal_feasibility_tolerance': c.qp_feasibility_tolerance,
+                                 'dual_feasibility_tolerance': c.qp_feasibility_tolerance})
     return options
 
 
@@ -130,6 +123,13 @@ class MPCConfig:
     """Real-time iteration: backtracking steps of the line search (0: every QP step whole)."""
     qp_solver: str = 'qrqp'
     """QP solver of the real-time iteration (one that ships with CasADi)."""
+    qp_feasibility_tolerance: float = 1e-3
+    """HiGHS: primal and dual feasibility tolerance of each QP, in the NLP's scaled units
+    (inputs over u_max, outputs over their training span). At HiGHS's default 1e-7 its QP
+    solver claimed optimality with residuals of 1e-4 and then declared most neural QPs a
+    'Solve error', so sqpmethod took no step: on one day of season-40 GRU24 kept its previous
+    plan on 84 of 96 steps. At 1e-3 every QP of that day was accepted; each real-time
+    iteration re-linearises, so the residual of one step does not accumulate."""
     regularization: float = 1e-3
     """Gauss-Newton: weight added to the Hessian's diagonal for inputs and lifted states (a
     Levenberg-Marquardt damping of the step; the optimum does not change)."""
@@ -160,6 +160,9 @@ class MPCConfig:
                 'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
         require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')
         require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
+        # HiGHS refuses feasibility tolerances outside [1e-10, inf).
+        require(self.qp_feasibility_tolerance >= 1e-10, 'qp_feasibility_tolerance',
+                self.qp_feasibility_tolerance, '>= 1e-10')
         require(isinstance(self.parallel_threads, int) and self.parallel_threads >= 1,
                 'parallel_threads', self.parallel_threads, 'an integer >= 1')
 
