@@ -24,9 +24,10 @@ NEURAL = ('gru', 'lstm')
 NEURAL_MPC = MPCConfig(
     solver='rti', hessian='gauss-newton', qp_solver='highs', regularization=0.1,
     sqp_iterations=1, line_search_steps=3, parallel_threads=2, expand=False, tol=1e-4,
-    # Backed-off bounds: the network's temperature and humidity errors over a horizon are
-    # of order 1-2 °C and 2 % (models/MODEL_CARD.md); the plant is scored on the true ones.
-    bounds=OutputBounds(night_temp_c=(11.5, 15.0), day_temp_c=(16.5, 20.0), rh_max_pct=82.0))
+    # Backed-off bounds: the network's errors over a horizon are of order 0.5-1 °C and 2-3 %
+    # (models/MODEL_CARD.md); the plant is scored on the true ones. Half a degree and 1 % kept
+    # violations under 0.2 % on paper-week and season-40 (README, "Back-off").
+    bounds=OutputBounds(night_temp_c=(10.5, 15.0), day_temp_c=(15.5, 20.0), rh_max_pct=84.0))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
 
 
