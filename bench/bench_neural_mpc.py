@@ -5,6 +5,8 @@ Runs the closed loop on the embedded synthetic default (from 2014-02-09) with th
 network for each variant and prints the median / p90 solve time per step, the scores that the
 solver choice moves (EPI, violations, dry matter), and each variant's time ratio to the
 default (casadi back-end, real-time iteration). Without --solvers: the two back-ends only.
+The variants run bare, without the van Henten MPC behind them: a failed or late solve applies
+the variant's own previous plan (or holds the input), and the fallback column counts them.
 """
 
 import argparse
@@ -20,20 +22,28 @@ from greenhouse_ros.learning.neural_prediction import NeuralPrediction
 from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_weather, NEURAL_MPC
 
+GENEROUS_S = 60.0
+"""Time budget per solve of most variants: long enough that the cold start after a fallback
+(ten real-time iterations; seconds with l4casadi) does not fall back again."""
+PRODUCTION_S = NEURAL_MPC.max_wall_time_s
+"""IPOPT gets the production budget, so that its fallback share says how often it misses it
+(and the run ends in minutes)."""
 BACKENDS = {
-    'casadi back-end, RTI (default)': ('casadi', NEURAL_MPC),
-    'l4casadi back-end, RTI': ('l4casadi', replace(NEURAL_MPC, parallel_threads=1)),
+    'casadi back-end, RTI (default)': ('casadi', NEURAL_MPC, GENEROUS_S),
+    'l4casadi back-end, RTI': ('l4casadi', replace(NEURAL_MPC, parallel_threads=1), GENEROUS_S),
 }
 SOLVERS = {
     'casadi, RTI, HiGHS at its own 1e-7 tolerance': ('casadi', replace(
-        NEURAL_MPC, qp_feasibility_tolerance=1e-7)),
-    'casadi, RTI without line search': ('casadi', replace(NEURAL_MPC, line_search_steps=0)),
-    'casadi, RTI 2 SQP steps': ('casadi', replace(NEURAL_MPC, sqp_iterations=2)),
-    'casadi, RTI, OSQP': ('casadi', replace(NEURAL_MPC, qp_solver='osqp')),
+        NEURAL_MPC, qp_feasibility_tolerance=1e-7), GENEROUS_S),
+    'casadi, RTI without line search': ('casadi', replace(NEURAL_MPC, line_search_steps=0),
+                                        GENEROUS_S),
+    'casadi, RTI 2 SQP steps': ('casadi', replace(NEURAL_MPC, sqp_iterations=2), GENEROUS_S),
+    'casadi, RTI, OSQP': ('casadi', replace(NEURAL_MPC, qp_solver='osqp'), GENEROUS_S),
     'casadi, IPOPT Gauss-Newton to 1e-4': ('casadi', replace(NEURAL_MPC, solver='ipopt',
-                                                             max_iter=50)),
+                                                             max_iter=50), PRODUCTION_S),
     'casadi, IPOPT L-BFGS to 1e-4': ('casadi', replace(NEURAL_MPC, solver='ipopt',
-                                                       hessian='limited-memory', max_iter=50)),
+                                                       hessian='limited-memory', max_iter=50),
+                                     PRODUCTION_S),
 }
 
 
@@ -52,10 +62,10 @@ def main() -> None:
     print(f'{"variant":38s} {"median ms":>9s} {"p90 ms":>7s} {"ratio":>6s} {"fallb %":>7s} '
           f'{"EPI":>6s} {"hum %":>6s} {"temp %":>6s} {"DM g/m2":>7s}')
     reference = None
-    for label, (backend, config) in variants.items():
+    for label, (backend, config, budget_s) in variants.items():
         prediction = NeuralPrediction(predictor, backend=backend)   # l4casadi: cached build
         mpc = EconomicMPC(prediction, replace(config, horizon=args.horizon,
-                                              max_wall_time_s=60.0))
+                                              max_wall_time_s=budget_s))
         t0 = time.perf_counter()
         trajectory = run_closed_loop(mpc, weather, forecast_steps=args.horizon)
         wall = time.perf_counter() - t0
