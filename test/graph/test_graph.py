@@ -6,7 +6,7 @@ import signal
 import subprocess
 import time
 
-from graph_helpers import executable
+from graph_helpers import default_sigint, executable
 import numpy as np
 import pytest
 
@@ -122,7 +122,7 @@ def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_p
     run = subprocess.Popen([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
                             '--days', '5', '--horizon', '8', '--out', str(out)],
                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True)
+                           text=True, preexec_fn=default_sigint)
     log = out / 'logs' / 'weather_replayer.log'
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and 'day 1 of 5' not in (

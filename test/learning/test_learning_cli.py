@@ -11,6 +11,13 @@ import pytest
 EXE = shutil.which('greenhouse-ros', path=str(Path(sys.executable).parent))
 
 
+def default_sigint() -> None:
+    """preexec_fn of a child that a test interrupts: a pytest started in the background
+    ignores SIGINT, its children inherit that, and Python then keeps ignoring it."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def run(*args):
     result = subprocess.run([EXE, *args], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -64,7 +71,8 @@ def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path):
     # signal does, even on a loaded machine.
     args = [EXE, 'dataset', '--weather', 'synthetic', '--days', '1', '--limit', '9', '--out',
             str(out), '--jobs', '2']
-    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=default_sigint)
     episodes = out / 'episodes'
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and not list(episodes.glob('*[0-9].npz')):
@@ -84,7 +92,8 @@ def test_ctrl_c_stops_simulate_even_inside_ipopt(tmp_path):
     import signal
     import time
     process = subprocess.Popen([EXE, 'simulate', '--days', '5', '--out', str(tmp_path)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=default_sigint)
     time.sleep(6.0)   # well into the loop, where nearly all time is spent in IPOPT
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=30)
