@@ -172,7 +172,7 @@ def test_single_and_multiple_shooting_pose_the_same_neural_nlp(recorded, weather
     jacobian = next(np.asarray(ca.DM(v)) for v in outputs
                     if ca.DM(v).shape == (g_ms.size, x_ms.size))
     nlp_fg, step = ms._solver.get_function('nlp_fg'), 1e-6
-    for column in (0, 3 * n - 1, 3 * n + 2, 7 * n - 3):   # inputs and lifted temperatures
+    for column in (0, 3 * n - 1, 3 * n + 2, 7 * n - 3):   # inputs and lifted outputs
         e = np.zeros_like(x_ms)
         e[column] = step
         difference = (np.asarray(nlp_fg(x_ms + e, p_ms)[1]) -
