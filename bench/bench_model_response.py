@@ -19,11 +19,11 @@ from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.learning.checkpoints import load_checkpoint, Predictor
 from greenhouse_ros.learning.default_models import load_default
 from greenhouse_ros.plant.integrate import rk4
+from greenhouse_ros.plant.plant import ACTUATOR_MAX as U_MAX
 from greenhouse_ros.plant.van_henten import output
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
 from greenhouse_ros.wiring import make_controller, make_weather
 
-U_MAX = np.array([1.2, 7.5, 150.0])
 CHANGES = {'CO2 +0.1 mg m-2 s-1': np.array([0.1, 0.0, 0.0]),
            'ventilation +1 mm s-1': np.array([0.0, 1.0, 0.0]),
            'heating +10 W m-2': np.array([0.0, 0.0, 10.0])}

@@ -15,13 +15,6 @@ BIN = Path(sys.executable).parent
 _domains = itertools.count(61)
 
 
-def default_sigint() -> None:
-    """preexec_fn of a CLI process a test interrupts: a pytest started in the background of a
-    script ignores SIGINT, its children inherit that, and Python then keeps ignoring it (the
-    nodes do not need this: rclpy installs its own handler)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def executable(name: str) -> str:
     path = shutil.which(name, path=str(BIN))
     assert path is not None, f'{name} is not installed next to {sys.executable}'

@@ -6,7 +6,7 @@ import signal
 import subprocess
 import time
 
-from graph_helpers import default_sigint, executable
+from graph_helpers import executable
 import numpy as np
 import pytest
 
@@ -117,12 +117,13 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
     assert 'dropped: /greenhouse/applied_control: ' in graph.log('weather_replayer')
 
 
-def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_path):
+def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_path,
+                                                                  sigint_default):
     out = tmp_path / 'cut'
     run = subprocess.Popen([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
                             '--days', '5', '--horizon', '8', '--out', str(out)],
                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True, preexec_fn=default_sigint)
+                           text=True, preexec_fn=sigint_default)
     log = out / 'logs' / 'weather_replayer.log'
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and 'day 1 of 5' not in (

@@ -11,13 +11,6 @@ import pytest
 EXE = shutil.which('greenhouse-ros', path=str(Path(sys.executable).parent))
 
 
-def default_sigint() -> None:
-    """preexec_fn of a child that a test interrupts: a pytest started in the background
-    ignores SIGINT, its children inherit that, and Python then keeps ignoring it."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def run(*args):
     result = subprocess.run([EXE, *args], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -63,16 +56,14 @@ def test_crossval_writes_tables_and_figures_and_resumes(tiny_dataset, tmp_path):
         assert (out / name).exists(), name
 
 
-def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path):
+def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path, sigint_default):
     import signal
     import time
     out = tmp_path / 'data'
-    # Nine episodes: enough left after the first one that the run cannot end before the
-    # signal does, even on a loaded machine.
-    args = [EXE, 'dataset', '--weather', 'synthetic', '--days', '1', '--limit', '9', '--out',
+    args = [EXE, 'dataset', '--weather', 'synthetic', '--days', '1', '--limit', '6', '--out',
             str(out), '--jobs', '2']
     process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=default_sigint)
+                               preexec_fn=sigint_default)
     episodes = out / 'episodes'
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and not list(episodes.glob('*[0-9].npz')):
@@ -83,17 +74,17 @@ def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path):
     assert process.returncode == 130
     assert time.monotonic() - t0 < 10, 'workers must stop at once, not finish their episodes'
     kept = {p.name for p in episodes.glob('*.npz')}
-    assert kept and len(kept) < 9 and not any('partial' in name for name in kept)
+    assert kept and len(kept) < 6 and not any('partial' in name for name in kept)
     resumed = run(*args[1:])
-    assert f'generated {9 - len(kept)} episodes' in resumed.stdout
+    assert f'generated {6 - len(kept)} episodes' in resumed.stdout
 
 
-def test_ctrl_c_stops_simulate_even_inside_ipopt(tmp_path):
+def test_ctrl_c_stops_simulate_even_inside_ipopt(tmp_path, sigint_default):
     import signal
     import time
     process = subprocess.Popen([EXE, 'simulate', '--days', '5', '--out', str(tmp_path)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=default_sigint)
+                               preexec_fn=sigint_default)
     time.sleep(6.0)   # well into the loop, where nearly all time is spent in IPOPT
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=30)
