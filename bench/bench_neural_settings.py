@@ -1,0 +1,67 @@
+"""One neural controller on a scenario under several MPCConfig settings, side by side.
+
+Usage: python bench/bench_neural_settings.py --controller gru --horizon 24 --scenario paper-week
+       [--days D] [--start 2014-03-04] SETTING [SETTING ...]
+Each SETTING is '-' (the defaults, NEURAL_MPC) or comma-separated key=value pairs of
+MPCConfig fields, plus night_low, day_low and rh_max for the backed-off bounds, e.g.
+'move_weight=10' or 'night_low=10,day_low=15,rh_max=85' (no back-off). Prints one line of
+scores per setting, with the fallback share (a failed solve, e.g. a real-time iteration that
+took no step, counts there). The README's back-off and move_weight tables come from it.
+"""
+
+import argparse
+from dataclasses import fields, replace
+
+from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import MPCConfig
+from greenhouse_ros.scenarios import load_scenario
+from greenhouse_ros.scores import score
+from greenhouse_ros.wiring import make_controller, NEURAL_MPC
+
+BOUND_KEYS = ('night_low', 'day_low', 'rh_max')
+
+
+def config_from(setting: str) -> MPCConfig:
+    """NEURAL_MPC with the setting's fields replaced (values typed like the defaults)."""
+    if setting == '-':
+        return NEURAL_MPC
+    pairs = dict(item.split('=', 1) for item in setting.split(','))
+    b = NEURAL_MPC.bounds
+    bounds = replace(b, night_temp_c=(float(pairs.pop('night_low', b.night_temp_c[0])),
+                                      b.night_temp_c[1]),
+                     day_temp_c=(float(pairs.pop('day_low', b.day_temp_c[0])), b.day_temp_c[1]),
+                     rh_max_pct=float(pairs.pop('rh_max', b.rh_max_pct)))
+    types = {f.name: type(getattr(NEURAL_MPC, f.name)) for f in fields(MPCConfig)}
+    unknown = sorted(set(pairs) - set(types))
+    if unknown:
+        raise SystemExit(f'setting {setting!r}: unknown {unknown}; expected MPCConfig fields '
+                         f'or {", ".join(BOUND_KEYS)}')
+    return replace(NEURAL_MPC, bounds=bounds, **{k: types[k](v) for k, v in pairs.items()})
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--controller', choices=('gru', 'lstm'), default='gru')
+    parser.add_argument('--horizon', type=int, default=24)
+    parser.add_argument('--scenario', default='paper-week')
+    parser.add_argument('--start', help="override the scenario's start (YYYY-MM-DD)")
+    parser.add_argument('--days', type=float, help="override the scenario's length")
+    parser.add_argument('settings', nargs='+')
+    args = parser.parse_args()
+    scenario = load_scenario(args.scenario)
+    overrides = {k: v for k, v in (('start', args.start), ('days', args.days)) if v is not None}
+    weather = replace(scenario, **overrides).make_weather()
+    print(f'{args.controller.upper()}{args.horizon} on {args.scenario} '
+          f'({weather.start:%Y-%m-%d} +{len(weather) / 96:g} d)')
+    for setting in args.settings:
+        config = config_from(setting)
+        controller = make_controller(args.controller, horizon=args.horizon, mpc_config=config)
+        s = score(run_closed_loop(controller, weather, forecast_steps=args.horizon))
+        print(f'{setting:40s} EPI {s.epi_hfl_m2:.3f} temp {s.temp_violation_pct:5.2f} % '
+              f'hum {s.hum_violation_pct:5.2f} % heating {s.heating_kwh_m2:6.2f} kWh m-2 '
+              f'DM {s.dry_matter_g_m2:6.2f} g m-2 fallbacks {s.fallback_pct:5.1f} % '
+              f'median {s.solve_time_median_ms:4.0f} ms', flush=True)
+
+
+if __name__ == '__main__':
+    main()
