@@ -14,6 +14,7 @@ from greenhouse_ros.control import (EconomicMPC, MPCConfig, RuleBasedController,
 from greenhouse_ros.control.base import Controller
 from greenhouse_ros.control.constraints import OutputBounds
 from greenhouse_ros.control.fallback import FallbackChain
+from greenhouse_ros.control.oracle import OracleController
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.weather import DEFAULT_START, load_weather, synthetic_weather, Weather
 
@@ -21,6 +22,9 @@ CONTROLLERS = ('mpc', 'gru', 'lstm', 'rule')
 """Controller names of the CLI and the nodes: the van Henten MPC, the neural MPCs with the
 shipped (or a given) GRU / LSTM checkpoint, and the thermostat."""
 NEURAL = ('gru', 'lstm')
+OFFLINE = ('oracle',)
+"""Controllers that need the whole scenario's weather before the first step: the in-process
+loop only (`simulate`, `bench table`), not the ROS graph."""
 NEURAL_MPC = MPCConfig(
     solver='rti', hessian='gauss-newton', qp_solver='highs', regularization=0.1,
     sqp_iterations=1, line_search_steps=3, parallel_threads=2, expand=False, tol=1e-4,
@@ -41,13 +45,20 @@ def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
 
 def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0,
                     backend: str = 'casadi', checkpoint: str = '',
-                    mpc_config: MPCConfig | None = None) -> Controller:
-    """A controller by name (CONTROLLERS).
+                    mpc_config: MPCConfig | None = None,
+                    weather: Weather | None = None) -> Controller:
+    """A controller by name (CONTROLLERS or OFFLINE).
 
     Neural ones ('gru', 'lstm') predict with `checkpoint` (a path without suffix; default the
     shipped model) through `backend` ('casadi' or 'l4casadi'), solve with `mpc_config`
-    (default NEURAL_MPC) and fall back to the van Henten MPC, then the thermostat.
+    (default NEURAL_MPC) and fall back to the van Henten MPC, then the thermostat. The
+    'oracle' plans the whole `weather` at once (control.oracle).
     """
+    if name == 'oracle':
+        if weather is None:
+            raise ConfigError("controller='oracle': needs the whole scenario's weather, so it "
+                              'runs in-process only (simulate, bench table)')
+        return OracleController(weather)
     if name == 'mpc':
         return EconomicMPC(VanHentenPrediction(),
                            MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s))
@@ -68,12 +79,14 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
         backups = [make_controller('mpc', horizon=horizon, max_wall_time_s=max_wall_time_s),
                    RuleBasedController()]
         return FallbackChain(neural, backups, ('van_henten_mpc', 'rule'))
-    raise ConfigError(f'controller={name!r}: expected one of {", ".join(CONTROLLERS)}')
+    raise ConfigError(f'controller={name!r}: expected one of '
+                      f'{", ".join(CONTROLLERS + OFFLINE)}')
 
 
 def controller_name(name: str, horizon: int) -> str:
-    """The display name a controller reports: 'mpc24', 'gru12', 'rule' (as EconomicMPC.name)."""
-    return 'rule' if name == 'rule' else f'{name}{horizon}'
+    """The display name a controller reports: 'mpc24', 'gru12', 'rule', 'oracle' (as
+    EconomicMPC.name)."""
+    return name if name in ('rule', 'oracle') else f'{name}{horizon}'
 
 
 def scenario_name(weather: Weather) -> str:

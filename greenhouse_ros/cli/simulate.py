@@ -15,7 +15,8 @@ from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.scores import (markdown_table, score, Scores, write_figures,
                                    write_scores_json)
 from greenhouse_ros.weather import Weather
-from greenhouse_ros.wiring import CONTROLLERS, make_controller, make_weather, scenario_name
+from greenhouse_ros.wiring import (CONTROLLERS, make_controller, make_weather, OFFLINE,
+                                   scenario_name)
 
 
 def parse_date(text: str) -> datetime:
@@ -38,6 +39,8 @@ def add_weather_arguments(parser: argparse.ArgumentParser) -> None:
 
 CONTROLLER_HELP = ('mpc: economic MPC on the van Henten model; gru, lstm: the neural MPC with '
                    'the shipped (or --checkpoint) network; rule: thermostat')
+ORACLE_HELP = ('; oracle: the whole season as one optimal-control problem with the true model '
+               'and weather (the upper bound of EPI)')
 
 
 def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,9 +54,10 @@ def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--controller', choices=CONTROLLERS, default=['mpc'], nargs='+',
-                        help=CONTROLLER_HELP + '; several run one after the other on the same '
-                                               'weather')
+    parser.add_argument('--controller', choices=CONTROLLERS + OFFLINE, default=['mpc'],
+                        nargs='+', help=(CONTROLLER_HELP + ORACLE_HELP
+                                         + '; several run one after the other on the same '
+                                           'weather'))
     add_weather_arguments(parser)
     add_controller_arguments(parser)
     parser.add_argument('--out', type=Path, default=None,
@@ -68,7 +72,8 @@ def main(args: argparse.Namespace) -> int:
     weather = make_weather(args.weather, start=args.start, days=args.days, seed=args.seed)
     scenario = scenario_name(weather)
     controllers = [make_controller(name, horizon=args.horizon, backend=args.backend,
-                                   checkpoint=args.checkpoint) for name in args.controller]
+                                   checkpoint=args.checkpoint, weather=weather)
+                   for name in args.controller]
     rows = []
     for controller in controllers:
         if args.out is None:

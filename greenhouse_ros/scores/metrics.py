@@ -13,13 +13,8 @@ from numpy.typing import NDArray
 
 from greenhouse_ros.closed_loop import Trajectory
 from greenhouse_ros.control.constraints import OutputBounds
+from greenhouse_ros.control.economics import C_CO2, C_HEAT, C_PRI1, C_PRI2
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
-
-# EPI prices (SPEC §6, after Morcego et al. 2023).
-C_PRI1 = 1.8        # Hfl m-2
-C_PRI2 = 16.0       # Hfl per kg dry weight
-C_HEAT = 6.35e-9    # Hfl J-1
-C_CO2 = 0.42        # Hfl per kg CO2
 
 # The paper's violation thresholds (SPEC §6): lower temperature bounds only, RH above 85 %.
 NIGHT_TEMP_MIN_C = 10.0
