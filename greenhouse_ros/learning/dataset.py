@@ -19,10 +19,18 @@ constant 400 ppm, so a network trained on them alone never learns what outdoor C
 ventilation) and meets measured records such as WUR 2014 (343-702 ppm) far outside its inputs'
 range: that shift alone made its one-step temperature error 0.9 °C instead of 0.09 °C.
 
+Step responses (`generate_step_responses`) are the data for the input responses themselves:
+from random rows of an episode, the plant is run again over a few hours with one input stepped
+up or down (held for a random part of the horizon) and everything else as recorded. Paired with
+the episode's own continuation they show what that input alone changes, which a network must
+get right for an optimiser that moves inputs one at a time; in closed-loop data the inputs move
+together with the weather and the state, so their separate effects are confounded.
+
 On disk: DIR/manifest.json (scenarios and generation settings) and one compressed NPZ per
 episode, DIR/episodes/<id>.npz with arrays d (T, 4), u (T, 3), y (T, 4) at 900 s, where row t
 holds d(t), the u(t) applied over [t, t+1) and y(t); an episode is written atomically, so an
-interrupted generation resumes without duplicating or truncating one.
+interrupted generation resumes without duplicating or truncating one. Step responses go to
+DIR/episodes/<id>.steps.npz (see `StepResponses`), their settings to DIR/step_responses.json.
 """
 
 from __future__ import annotations
@@ -40,9 +48,11 @@ from numpy.typing import NDArray
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import (ControlStatus, EconomicMPC, InputLimits, Measurement,
                                     MPCConfig, OutputBounds, VanHentenPrediction)
-from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.learning._parallel import parallel_map
-from greenhouse_ros.plant.plant import X0
+from greenhouse_ros.plant.integrate import rk4
+from greenhouse_ros.plant.plant import ACTUATOR_MAX, X0
+from greenhouse_ros.plant.van_henten import output, state_from_output
 from greenhouse_ros.weather import load_weather, NIGHT_RADIATION, synthetic_weather, Weather
 from greenhouse_ros.weather.conversions import co2_ppm_to_density
 from greenhouse_ros.weather.synthetic import ar1
@@ -95,12 +105,14 @@ POLICIES = ('mpc', 'excitation')
 
 def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 0,
                    perturbation: float = 0.05, vary: bool = True,
-                   excitation: bool = False) -> list[Scenario]:
+                   excitation: int = 0) -> list[Scenario]:
     """Cut each record into consecutive `days`-long crop cycles and draw their conditions.
 
-    With `excitation`, each cycle's MPC episode is followed by an excitation episode (id
-    suffix '-x') on the same weather and initial state; the MPC episodes are the same as
-    without it (the excitation seeds come from a second generator).
+    Weather sources are files or 'synthetic' / 'synthetic:SEED' (a year of the embedded
+    generator with that seed). With `excitation` = n, each cycle's MPC episode is followed by
+    n excitation episodes (id suffixes '-x', '-x2', ...) on the same weather and initial state;
+    the MPC episodes are the same as without them (the excitation seeds come from a second
+    generator).
     """
     rng = np.random.default_rng(seed)
     excitation_rng = np.random.default_rng([seed, 1])
@@ -110,7 +122,7 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
         if record.start is None:
             raise ConfigError(f'weather={source!r}: its calendar origin is unknown')
         per_episode = int(round(days * 86400 / record.step_s))
-        name = 'synthetic' if source == 'synthetic' else Path(source).stem
+        name = _source_name(source)
         midnight = record.start.replace(hour=0, minute=0, second=0, microsecond=0)
         if midnight < record.start:   # crop cycles start at midnight
             midnight += timedelta(days=1)
@@ -133,8 +145,10 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
                 day_temp_c=bounds[1], rh_max_pct=bounds[2], x0=x0,
                 perturbation=perturbation if vary else 0.0,
                 seed=int(rng.integers(2 ** 31))))
-            if excitation:
-                scenarios.append(replace(scenarios[-1], episode_id=f'{name}-{start:%Y%m%d}-x',
+            mpc_episode = scenarios[-1]
+            for n in range(int(excitation)):
+                suffix = '-x' if n == 0 else f'-x{n + 1}'
+                scenarios.append(replace(mpc_episode, episode_id=mpc_episode.episode_id + suffix,
                                          policy='excitation', perturbation=0.0,
                                          seed=int(excitation_rng.integers(2 ** 31))))
     return scenarios
@@ -143,11 +157,34 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
 _RECORDS: dict[str, Weather] = {}
 
 
-def _open(source: str, start: datetime | None, days: float | None) -> Weather:
+def synthetic_seed(source: str) -> int | None:
+    """The seed of a synthetic weather source: 'synthetic' is seed 0, 'synthetic:7' seed 7;
+    None for a file."""
     if source == 'synthetic':
-        if start is None:   # a whole default year to cut seasons from
-            return synthetic_weather(start=datetime(2014, 1, 1), days=365)
-        return synthetic_weather(start=start, days=days or 40.0)
+        return 0
+    if source.startswith('synthetic:'):
+        text = source.split(':', 1)[1]
+        if not text.isdigit():
+            raise ConfigError(f'weather={source!r}: expected synthetic:SEED with SEED an '
+                              'integer >= 0')
+        return int(text)
+    return None
+
+
+def _source_name(source: str) -> str:
+    """How episode ids name a source: 'synthetic', 'synthetic7' or the file's stem."""
+    seed = synthetic_seed(source)
+    if seed is None:
+        return Path(source).stem
+    return 'synthetic' if seed == 0 else f'synthetic{seed}'
+
+
+def _open(source: str, start: datetime | None, days: float | None) -> Weather:
+    seed = synthetic_seed(source)
+    if seed is not None:   # the embedded generator; a year of it is 2014 with that seed
+        if start is None:   # a whole year to cut seasons from
+            return synthetic_weather(start=datetime(2014, 1, 1), days=365, seed=seed)
+        return synthetic_weather(start=start, days=days or 40.0, seed=seed)
     if source not in _RECORDS:   # each worker reads a file once
         _RECORDS[source] = load_weather(source)
     return _RECORDS[source].select(start=start, days=days) if start else _RECORDS[source]
@@ -309,3 +346,154 @@ def load_dataset(folder: str | Path) -> list[Episode]:
             with np.load(path) as data:
                 episodes.append(Episode(d=data['d'], u=data['u'], y=data['y']))
     return episodes
+
+
+@dataclass(frozen=True)
+class StepResponses:
+    """Branches of one episode: from row `start`, the recorded inputs with one input stepped.
+
+    Attributes:
+        start: first row t0 of each branch (K,); the branch shares the episode's rows up to t0.
+        u: the branch's inputs over rows t0..t0+H-1 (K, H, 3); the episode's, but for `input`.
+        y: the plant's outputs at rows t0..t0+H along the branch (K, H+1, 4); y[:, 0] is the
+            episode's y(t0). Rows of d are the episode's.
+        input: which input was stepped (K,), 0..2 in u order.
+    """
+
+    start: NDArray[np.int64]
+    u: NDArray[np.float64]
+    y: NDArray[np.float64]
+    input: NDArray[np.int64]
+
+    @property
+    def horizon(self) -> int:
+        return int(self.u.shape[1])
+
+    def __len__(self) -> int:
+        return int(len(self.start))
+
+
+@dataclass(frozen=True)
+class StepResponseConfig:
+    """How `generate_step_responses` draws its branches."""
+
+    count: int = 200
+    """Branches per episode."""
+    horizon: int = 24
+    """Steps of 900 s each branch runs (6 h by default: the MPC's horizon)."""
+    size: tuple[float, float] = (0.05, 0.3)
+    """Range of the step's magnitude, as a fraction of the actuator's maximum; up or down at
+    random (the other way where the actuator range leaves no room)."""
+    first_row: int = 30
+    """No branch starts before this row, so that a window of up to 30 steps precedes it."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        require(self.count >= 1, 'count', self.count, '>= 1')
+        require(self.horizon >= 1, 'horizon', self.horizon, '>= 1')
+        require(0 < self.size[0] <= self.size[1] <= 1, 'size', self.size,
+                '0 < low <= high <= 1')
+
+
+def step_responses(episode: Episode, config: StepResponseConfig, seed: int) -> StepResponses:
+    """Draw and simulate `config.count` branches of `episode` (the plant state at a row is the
+    one its outputs determine). Each steps one random input up or down by a random amount,
+    held for a random 1..H steps from t0, within the actuator range (the other way where the
+    range leaves less than half the room); the night CO2 rule of the MPC does not apply: this
+    is the plant's response, which a model must know everywhere."""
+    rng = np.random.default_rng(seed)
+    h, k = config.horizon, config.count
+    last = len(episode.y) - h - 1   # a branch's rows end at t0 + h <= T - 1
+    if last < config.first_row:
+        raise ConfigError(f'episode of {len(episode.y)} rows: too short for step responses '
+                          f'of {h} steps after row {config.first_row}')
+    start = rng.integers(config.first_row, last + 1, k)
+    which = rng.integers(0, 3, k)
+    size = rng.uniform(*config.size, k) * ACTUATOR_MAX[which] * rng.choice([-1.0, 1.0], k)
+    held = rng.integers(1, h + 1, k)
+    rows = start[:, None] + np.arange(h)[None, :]
+    base_u, d = episode.u[rows], episode.d[rows]                   # (K, H, 3), (K, H, 4)
+    on = np.arange(h)[None, :] < held[:, None]
+    chosen = base_u[np.arange(k), :, which]                        # (K, H)
+    top = ACTUATOR_MAX[which][:, None]
+    up, down = (np.clip(chosen + sign * np.abs(size)[:, None] * on, 0.0, top)
+                for sign in (1.0, -1.0))
+    # The drawn direction, unless the actuator range cuts it to less than half of the other.
+    room_up, room_down = (np.abs(v - chosen).sum(axis=1) for v in (up, down))
+    go_up = np.where(size > 0, room_up >= 0.5 * room_down, room_down < 0.5 * room_up)
+    u = base_u.copy()
+    u[np.arange(k), :, which] = np.where(go_up[:, None], up, down)
+    x_base = np.asarray(state_from_output(episode.y[start].T), dtype=float)   # (4, K)
+    x_step = x_base.copy()
+    y = np.empty((k, h + 1, 4))
+    y[:, 0] = episode.y[start]
+    replay = np.empty((k, h, 4))
+    with np.errstate(all='ignore'):
+        for j in range(h):
+            x_base = rk4(x_base, base_u[:, j].T, d[:, j].T)
+            x_step = rk4(x_step, u[:, j].T, d[:, j].T)
+            replay[:, j] = np.asarray(output(x_base)).T
+            y[:, j + 1] = np.asarray(output(x_step)).T
+    # The episode's own rows must be what the plant gives again from the same state; where it
+    # clamped a state, they are not, and the branch is dropped.
+    recorded = episode.y[rows + 1]
+    same = np.all(np.abs(replay - recorded) <= 1e-6 * (1 + np.abs(recorded)), axis=(1, 2)) & \
+        np.all(np.isfinite(y), axis=(1, 2))
+    return StepResponses(start=start[same], u=u[same], y=y[same], input=which[same])
+
+
+def _steps_path(folder: Path, episode_id: str) -> Path:
+    return folder / 'episodes' / f'{episode_id}.steps.npz'
+
+
+def generate_step_responses(folder: str | Path, config: StepResponseConfig = StepResponseConfig(),
+                            progress: Callable[[str], None] | None = None) -> list[str]:
+    """Write step responses for every episode of a dataset that has none yet; returns their
+    ids. The settings are kept in DIR/step_responses.json; other settings are refused."""
+    folder = Path(folder)
+    settings = folder / 'step_responses.json'
+    planned = asdict(config)
+    if settings.exists():
+        if json.loads(settings.read_text()) != json.loads(json.dumps(planned)):
+            raise ConfigError(f'{settings}: step responses with other settings are already '
+                              'there; choose the same settings or another dataset')
+    else:
+        settings.write_text(json.dumps(planned, indent=1) + '\n')
+    manifest = json.loads((folder / 'manifest.json').read_text())
+    done = []
+    for index, scenario in enumerate(manifest['scenarios']):
+        episode_id = scenario['episode_id']
+        source = folder / 'episodes' / f'{episode_id}.npz'
+        target = _steps_path(folder, episode_id)
+        if not source.exists() or target.exists():
+            continue
+        with np.load(source) as data:
+            episode = Episode(d=data['d'], u=data['u'], y=data['y'])
+        branches = step_responses(episode, config, seed=int(np.random.SeedSequence(
+            [config.seed, index]).generate_state(1)[0]))
+        partial = target.with_suffix('.partial.npz')
+        np.savez_compressed(partial, **asdict(branches))
+        os.replace(partial, target)   # atomic, as the episodes
+        done.append(episode_id)
+        if progress:
+            progress(episode_id)
+    return done
+
+
+def load_step_responses(folder: str | Path) -> list[StepResponses | None]:
+    """The step responses of a dataset's episodes, aligned with `load_dataset(folder)` (None
+    for an episode without them)."""
+    folder = Path(folder)
+    manifest = json.loads((folder / 'manifest.json').read_text())
+    found: list[StepResponses | None] = []
+    for scenario in manifest['scenarios']:
+        episode_id = scenario['episode_id']
+        if not (folder / 'episodes' / f'{episode_id}.npz').exists():
+            continue
+        path = _steps_path(folder, episode_id)
+        if path.exists():
+            with np.load(path) as data:
+                found.append(StepResponses(**{k: data[k] for k in data.files}))
+        else:
+            found.append(None)
+    return found

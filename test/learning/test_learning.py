@@ -1,5 +1,6 @@
 """Learning pipeline: the paper's network, scaling, windows and folds, checkpoints, training."""
 
+from dataclasses import replace
 from datetime import datetime
 import json
 
@@ -210,6 +211,24 @@ def test_excitation_episodes_cover_the_input_box_within_the_limits():
     from greenhouse_ros.weather.conversions import co2_ppm_to_density
     ppm = episode.d[:, 1] / co2_ppm_to_density(episode.d[:, 2], 1.0)
     assert 330 - 1e-9 <= ppm.min() and ppm.max() <= 720 + 1e-9 and np.ptp(ppm) > 40
+
+
+def test_synthetic_seeds_and_several_excitation_episodes_per_cycle():
+    from greenhouse_ros.learning.dataset import plan_scenarios, run_episode, synthetic_seed
+    assert synthetic_seed('synthetic') == 0 and synthetic_seed('synthetic:7') == 7
+    assert synthetic_seed('data/KNMI2008.csv') is None
+    with pytest.raises(ConfigError, match='synthetic:SEED'):
+        synthetic_seed('synthetic:x')
+    plan = plan_scenarios(['synthetic:3'], days=40, seed=1, excitation=2)
+    ids = [s.episode_id for s in plan[:3]]
+    assert ids == ['synthetic3-20140101', 'synthetic3-20140101-x', 'synthetic3-20140101-x2']
+    assert [s.policy for s in plan[:3]] == ['mpc', 'excitation', 'excitation']
+    assert plan[1].seed != plan[2].seed and len(plan) == 27
+    # Another seed is another year of weather.
+    one = run_episode(replace(plan[1], days=0.5))
+    zero = run_episode(replace(plan_scenarios(['synthetic'], days=40, seed=1,
+                                              excitation=1)[1], days=0.5))
+    assert not np.allclose(one.d[:, 2], zero.d[:, 2])
 
 
 def test_dataset_generation_resumes_without_duplicating_episodes(tmp_path):
