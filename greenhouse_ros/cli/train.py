@@ -6,9 +6,13 @@ import argparse
 from pathlib import Path
 import sys
 
-from greenhouse_ros.learning.checkpoints import save_checkpoint
-from greenhouse_ros.learning.dataset import load_dataset, TARGETS
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.learning.checkpoints import load_checkpoint, save_checkpoint
+from greenhouse_ros.learning.dataset import (Episode, load_dataset, load_step_responses,
+                                             StepResponses, TARGETS)
 from greenhouse_ros.learning.networks import Architecture
+from greenhouse_ros.learning.rollout_training import (pair_split, rollout_rmse_pairs,
+                                                      RolloutConfig, train_rollout)
 from greenhouse_ros.learning.train import evaluate, fold_split, rollout_rmse, train, TrainConfig
 
 UNITS = ('g m-2', 'ppm', '°C', '%')
@@ -47,44 +51,137 @@ def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--data', type=Path, required=True, help='dataset folder')
-    parser.add_argument('--arch', choices=('gru', 'lstm'), default='gru')
-    parser.add_argument('--window', type=int, default=18, help='input window [steps]')
+    parser.add_argument('--data', type=Path, nargs='+', required=True,
+                        help='dataset folders (their episodes are taken in the order given)')
+    parser.add_argument('--arch', choices=('gru', 'lstm'), default=None,
+                        help="default gru (or --init's)")
+    parser.add_argument('--window', type=int, default=None,
+                        help="input window [steps] (default 18, or --init's)")
     parser.add_argument('--batch', type=int, default=8)
     parser.add_argument('--fold', type=int, default=9,
                         help='held-out fold of 10 contiguous folds (default: the last 10 %%)')
     parser.add_argument('--out', type=Path, required=True,
                         help='checkpoint path (writes OUT.pt and OUT.json)')
+    parser.add_argument('--init', type=Path, default=None,
+                        help='start from this checkpoint (its scalers and architecture) and '
+                             'skip the one-step phase')
     add_training_arguments(parser)
+    rollout = parser.add_argument_group(
+        'roll-out phase', 'after the one-step phase (or from --init): the loss along the '
+        "MPC's own autoregressive roll-out, on the datasets' step responses")
+    rollout.add_argument('--rollout-horizons', type=int, nargs='*', default=[], metavar='H',
+                         help='roll-out length of each epoch, e.g. 4 8 16 24 24 (none: no '
+                              'roll-out phase)')
+    rollout.add_argument('--rollout-lr', type=float, default=RolloutConfig.lr)
+    rollout.add_argument('--rollout-lr-gamma', type=float, default=RolloutConfig.lr_gamma,
+                         help='factor on the learning rate after each roll-out epoch')
+    rollout.add_argument('--rollout-batch', type=int, default=RolloutConfig.batch,
+                         help='pairs per optimiser step')
+    rollout.add_argument('--pairs-per-epoch', type=int, default=RolloutConfig.pairs_per_epoch)
+    rollout.add_argument('--response-weight', type=float, default=RolloutConfig.response_weight,
+                         help='weight of the response term (branch - base) beside the '
+                              'roll-out terms')
+    rollout.add_argument('--dw-sum-weight', type=float, default=RolloutConfig.dw_sum_weight,
+                         help='weight of the error of the dry-weight response summed over the '
+                              "horizon (what the economic MPC's objective adds up)")
+    rollout.add_argument('--level-tolerance', type=float, nargs=4,
+                         default=RolloutConfig.level_tolerance,
+                         metavar=('DW', 'CO2', 'TEMP', 'RH'),
+                         help='roll-out error of each output that counts as 1 [g m-2, ppm, '
+                              '°C, %%] (default 0.5 20 0.25 0.5)')
+    rollout.add_argument('--rollout-output-weights', type=float, nargs=4,
+                         default=RolloutConfig.output_weights,
+                         metavar=('DW', 'CO2', 'TEMP', 'RH'))
+    rollout.add_argument('--threads', type=int, default=0, help='torch threads (0: default)')
+    parser.add_argument('--no-response-report', action='store_true',
+                        help='skip the input-response benchmark (about 30 s)')
+
+
+def load_data(folders: list[Path]) -> tuple[list[Episode], list[StepResponses | None]]:
+    """Episodes and their step responses of several dataset folders, in order."""
+    episodes: list[Episode] = []
+    steps: list[StepResponses | None] = []
+    for folder in folders:
+        episodes += load_dataset(folder)
+        steps += load_step_responses(folder)
+    if not episodes:
+        raise ConfigError(f'data={[str(f) for f in folders]}: no episodes found')
+    return episodes, steps
 
 
 def main(args: argparse.Namespace) -> int:
-    episodes = load_dataset(args.data)
-    split = fold_split(episodes, args.window, args.fold)
+    episodes, steps = load_data(args.data)
+    init = load_checkpoint(args.init) if args.init else None
+    if init is not None:
+        a = init.architecture
+        for name, value in (('arch', a.arch), ('window', a.window)):
+            if getattr(args, name) not in (None, value):
+                raise ConfigError(f'{name}={getattr(args, name)!r}: --init {args.init} has '
+                                  f'{name}={value!r}')
+        architecture = a
+    else:
+        architecture = Architecture(arch=args.arch or 'gru', window=args.window or 18,
+                                    residual=args.residual)
+    split = fold_split(episodes, architecture.window, args.fold)
     config = training_config(args, batch=args.batch)
-    architecture = Architecture(arch=args.arch, window=args.window, residual=args.residual)
     from tqdm import tqdm
-    batches = -(-min(len(split.train), config.max_train_windows or len(split.train))
-                // config.batch)
-    with tqdm(total=config.epochs * batches, unit='batch', file=sys.stderr,
-              mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
-        def progress(epoch: int, done: int, loss: float) -> None:
-            bar.set_postfix(epoch=epoch + 1, loss=f'{loss:.5f}', refresh=False)
-            bar.update(epoch * batches + (done if done >= 0 else batches) - bar.n)
-        predictor, history = train(episodes, split.train, architecture, config,
-                                   progress=progress)
+    info: dict[str, object] = {'data': [str(d) for d in args.data], 'fold': args.fold,
+                               'train_windows': len(split.train)}
+    if init is None:
+        batches = -(-min(len(split.train), config.max_train_windows or len(split.train))
+                    // config.batch)
+        with tqdm(total=config.epochs * batches, unit='batch', file=sys.stderr,
+                  mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
+            def progress(epoch: int, done: int, loss: float) -> None:
+                bar.set_postfix(epoch=epoch + 1, loss=f'{loss:.5f}', refresh=False)
+                bar.update(epoch * batches + (done if done >= 0 else batches) - bar.n)
+            predictor, history = train(episodes, split.train, architecture, config,
+                                       progress=progress)
+        info.update({
+            'config': {k: v for k, v in vars(config).items()},
+            'history': {'train_loss': history.train_loss, 'validation_loss':
+                        history.validation_loss, 'best_epoch': history.best_epoch,
+                        'seconds': history.seconds}})
+        print(f'{architecture.arch.upper()} WS {architecture.window} BS {args.batch}: fold '
+              f'{args.fold} held out, {len(history.train_loss)} one-step epochs in '
+              f'{history.seconds:.0f} s\n')
+    else:
+        predictor = init
+        info.update({k: init.info[k] for k in ('config', 'history') if k in init.info})
+        info['init'] = {'checkpoint': str(args.init), 'data': init.info.get('data')}
+    if args.rollout_horizons:
+        rollout_config = RolloutConfig(
+            horizons=tuple(args.rollout_horizons), batch=args.rollout_batch, lr=args.rollout_lr,
+            lr_gamma=args.rollout_lr_gamma,
+            pairs_per_epoch=args.pairs_per_epoch, response_weight=args.response_weight,
+            dw_sum_weight=args.dw_sum_weight, level_tolerance=tuple(args.level_tolerance),
+            output_weights=tuple(args.rollout_output_weights), seed=args.seed,
+            device=args.device, threads=args.threads)
+        train_pairs, _ = pair_split(episodes, steps, architecture.window,
+                                    rollout_config.max_horizon, args.fold)
+        if len(train_pairs.rows) < 2:
+            raise ConfigError(f'data={[str(d) for d in args.data]}: no step responses of '
+                              f'{rollout_config.max_horizon} steps to train the roll-out on; '
+                              'make them with `greenhouse-ros dataset --step-responses K`')
+        draws = [min(rollout_config.pairs_per_epoch, len(train_pairs.rows))] * len(
+            rollout_config.horizons)
+        with tqdm(total=sum(draws), unit='pair', file=sys.stderr,
+                  mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
+            def rollout_progress(epoch: int, done: int, loss: float) -> None:
+                bar.set_postfix(epoch=epoch + 1, horizon=rollout_config.horizons[epoch],
+                                loss=f'{loss:.4f}', refresh=False)
+                bar.update(sum(draws[:epoch]) + (done if done >= 0 else draws[epoch]) - bar.n)
+            predictor, rollout_history = train_rollout(predictor, episodes, steps, train_pairs,
+                                                       rollout_config,
+                                                       progress=rollout_progress)
+        info['rollout'] = {'config': vars(rollout_config), 'pairs': len(train_pairs.rows),
+                           'history': vars(rollout_history)}
+        print(f'roll-out phase: {len(train_pairs.rows)} training pairs, horizons '
+              f'{" ".join(map(str, rollout_config.horizons))}, best epoch '
+              f'{rollout_history.best_epoch + 1}, {rollout_history.seconds:.0f} s\n')
     result = evaluate(predictor, episodes, split.test)
     multi = rollout_rmse(predictor, episodes, split.test[::max(1, len(split.test) // 2000)])
-    predictor.info.update({
-        'data': str(args.data), 'fold': args.fold, 'train_windows': len(split.train),
-        'config': {k: v for k, v in vars(config).items()},
-        'history': {'train_loss': history.train_loss, 'validation_loss':
-                    history.validation_loss, 'best_epoch': history.best_epoch,
-                    'seconds': history.seconds},
-        'test': result.as_dict(), 'rollout_24_rmse_physical': multi.tolist()})
-    save_checkpoint(predictor, args.out)
-    print(f'{args.arch.upper()} WS {args.window} BS {args.batch}: fold {args.fold} held out, '
-          f'{len(history.train_loss)} epochs in {history.seconds:.0f} s\n')
+    info.update({'test': result.as_dict(), 'rollout_24_rmse_physical': multi.tolist()})
     print('| | RMSE (scaled) | ' + ' | '.join(f'{t} [{u}]' for t, u in zip(TARGETS, UNITS))
           + ' |\n|---|---:|' + '---:|' * 4)
     print(f'| network, 1 step | {result.rmse_scaled:.5f} | '
@@ -93,6 +190,23 @@ def main(args: argparse.Namespace) -> int:
           + ' | '.join(f'{v:.4g}' for v in result.persistence_rmse_physical) + ' |')
     print('| network, 24 steps autoregressive | – | '
           + ' | '.join(f'{v:.4g}' for v in multi) + ' |')
+    _, test_pairs = pair_split(episodes, steps, architecture.window, 24, args.fold)
+    if len(test_pairs.rows):
+        pairs = rollout_rmse_pairs(predictor, episodes, steps, test_pairs, 24)
+        info['test_pairs_24'] = {'pairs': len(test_pairs.rows), **pairs}
+        print('| response to a step, 24 steps (branch - base) | – | '
+              + ' | '.join(f'{v:.4g}' for v in pairs['response']) + ' |')
+        print('| that response itself, RMS | – | '
+              + ' | '.join(f'{v:.4g}' for v in pairs['response_true_rms']) + ' |')
+    predictor.info = {**{k: v for k, v in predictor.info.items()
+                         if k not in ('input_response', 'rollout', 'init')}, **info}
+    if not args.no_response_report:
+        from greenhouse_ros.learning.neural_prediction import NeuralPrediction
+        from greenhouse_ros.learning.response import response_report
+        report = response_report(NeuralPrediction(predictor), architecture.arch)
+        predictor.info['input_response'] = report.summary()
+        print('\n' + report.markdown())
+    save_checkpoint(predictor, args.out)
     print(f'\nwrote {args.out.with_suffix(".pt")} and {args.out.with_suffix(".json")}',
           file=sys.stderr)
     return 0

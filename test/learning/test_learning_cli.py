@@ -41,6 +41,35 @@ def test_train_writes_a_checkpoint_and_reports_against_persistence(tiny_dataset,
     assert out.with_suffix('.pt').stat().st_size < 100_000
 
 
+def test_rollout_training_from_step_responses_and_the_response_report(tiny_dataset, tmp_path):
+    result = run('dataset', '--weather', 'synthetic', '--days', '0.5', '--limit', '4', '--out',
+                 str(tiny_dataset), '--step-responses', '20', '--step-horizon', '8')
+    assert 'got 20 branches of 8 steps' in result.stdout
+    assert len(list((tiny_dataset / 'episodes').glob('*.steps.npz'))) >= 2
+    first = tmp_path / 'gru4'
+    result = run('train', '--data', str(tiny_dataset), '--arch', 'gru', '--window', '4',
+                 '--epochs', '1', '--fold', '0', '--rollout-horizons', '2', '8',
+                 '--pairs-per-epoch', '20', '--out', str(first), '--no-response-report')
+    assert 'roll-out phase:' in result.stdout and 'response to a step' not in result.stdout
+    meta = json.loads(first.with_suffix('.json').read_text())
+    assert meta['rollout']['history']['horizon'] == [2, 8]
+    assert 'input_response' not in meta
+    # Fine-tuning a checkpoint: no one-step phase, its architecture kept, and the report.
+    second = tmp_path / 'tuned'
+    result = run('train', '--data', str(tiny_dataset), '--init', str(first), '--fold', '0',
+                 '--rollout-horizons', '8', '--pairs-per-epoch', '20', '--out', str(second))
+    assert 'one-step epochs' not in result.stdout and 'Input responses of gru' in result.stdout
+    meta = json.loads(second.with_suffix('.json').read_text())
+    assert meta['architecture']['window'] == 4 and meta['init']['checkpoint'] == str(first)
+    response = meta['input_response']
+    assert 0 <= response['sign_agreement'] <= 1 and 'dw_co2_day_3h' in response['key_errors']
+    assert len(response['pairs']) == 2 * 2 * 3 * 4   # day/night x horizons x inputs x outputs
+    wrong = subprocess.run([EXE, 'train', '--data', str(tiny_dataset), '--init', str(first),
+                            '--window', '6', '--out', str(tmp_path / 'x')],
+                           capture_output=True, text=True, timeout=600)
+    assert wrong.returncode == 2 and 'window=6' in wrong.stderr
+
+
 def test_crossval_writes_tables_and_figures_and_resumes(tiny_dataset, tmp_path):
     out = tmp_path / 'cv'
     args = ['crossval', '--data', str(tiny_dataset), '--out', str(out), '--window', '4',

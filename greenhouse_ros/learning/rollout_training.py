@@ -1,0 +1,368 @@
+"""Roll-out (multi-step) training: the loss over the MPC's own autoregressive roll-out.
+
+The one-step loss asks for y(t+1) from recorded windows; the economic MPC instead rolls the
+network out over its horizon, each predicted y entering the next window beside the planned u and
+the forecast d, and optimises the sum of the predicted dry weight. Here the loss is taken along
+that same roll-out (the window of stage j holds the predictions after t, the data's u and d), and
+back-propagated through it, on pairs of sequences from the dataset's step responses
+(`dataset.StepResponses`): the episode's own continuation (the base) and a branch in which one
+input was stepped. Two kinds of term, each per output, so that slow dry weight counts as much as
+temperature:
+
+- roll-out error of the base and of the branch, in units of what an error costs the controller
+  (`RolloutConfig.level_tolerance`: about the neural MPC's back-off for temperature and
+  humidity): along the horizon the MPC keeps its bounds with the predicted values;
+- response error: (branch - base) predicted minus (branch - base) true, over the RMS of the true
+  response to that input at that stage (`LossScales.response`): what the optimiser acts on, and
+  the one term where an input's effect cannot hide behind the weather's;
+- horizon-sum error of the dry-weight response: the economic MPC's objective sums dry weight
+  over its horizon, so small errors of one sign at every stage add up to what it pays for an
+  input; over the RMS of the true sum for that input (`LossScales.dw_sum`).
+
+A curriculum raises the horizon epoch by epoch (`RolloutConfig.horizons`), starting from a
+trained one-step network (whose scalers and change scale are kept).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+import torch
+
+from greenhouse_ros.errors import require
+from greenhouse_ros.learning.checkpoints import Predictor
+from greenhouse_ros.learning.dataset import Episode, StepResponses
+from greenhouse_ros.learning.networks import RecurrentPredictor
+from greenhouse_ros.learning.train import _device, episode_offsets
+
+U_COLUMNS, Y_COLUMNS, D_COLUMNS = slice(0, 3), slice(3, 7), slice(7, 11)   # FEATURES order
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """Settings of the roll-out phase."""
+
+    horizons: tuple[int, ...] = (4, 8, 16, 24, 24, 24)
+    """Roll-out length of each epoch [steps of 900 s] (the curriculum; its length is the
+    number of epochs)."""
+    batch: int = 64
+    """Pairs (base and branch) per optimiser step."""
+    lr: float = 5e-4
+    """Adam learning rate of the first epoch (fine-tuning: smaller than the one-step
+    phase's)."""
+    lr_gamma: float = 1.0
+    """Factor on the learning rate after each epoch."""
+    pairs_per_epoch: int = 12_000
+    """Pairs drawn (without replacement where there are enough) for each epoch."""
+    response_weight: float = 1.0
+    """Weight of the response term beside the two roll-out terms."""
+    dw_sum_weight: float = 0.0
+    """Weight of the horizon-sum error of the dry-weight response (0: off)."""
+    output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """Factor on each output's terms (dry weight, CO2, temperature, humidity)."""
+    level_tolerance: tuple[float, float, float, float] = (0.5, 20.0, 0.25, 0.5)
+    """Roll-out error of each output that counts as 1 [g m-2, ppm, °C, %], at every stage.
+    Temperature and humidity: half the neural MPC's back-off, so an error that would use it up
+    costs 4; dry weight: what matters is its response (the other term), its level only loosely;
+    CO2: a fiftieth of its bound."""
+    validation_fraction: float = 0.1
+    """Last part of the training pairs, held out to keep the best epoch."""
+    gradient_clip: float = 1.0
+    """Largest gradient norm per optimiser step (a long roll-out can explode)."""
+    seed: int = 0
+    device: str = 'auto'
+    threads: int = 0
+    """torch threads (0: torch's default)."""
+
+    def __post_init__(self) -> None:
+        require(len(self.horizons) >= 1 and all(h >= 1 for h in self.horizons), 'horizons',
+                self.horizons, 'one or more horizons >= 1')
+        require(self.batch >= 1, 'batch', self.batch, '>= 1')
+        require(self.lr > 0, 'lr', self.lr, '> 0')
+        require(0 < self.lr_gamma <= 1, 'lr_gamma', self.lr_gamma, 'in (0, 1]')
+        require(self.pairs_per_epoch >= 1, 'pairs_per_epoch', self.pairs_per_epoch, '>= 1')
+        require(self.response_weight >= 0, 'response_weight', self.response_weight, '>= 0')
+        require(self.dw_sum_weight >= 0, 'dw_sum_weight', self.dw_sum_weight, '>= 0')
+        require(len(self.output_weights) == 4 and all(w > 0 for w in self.output_weights),
+                'output_weights', self.output_weights, 'four values > 0')
+        require(len(self.level_tolerance) == 4 and all(v > 0 for v in self.level_tolerance),
+                'level_tolerance', self.level_tolerance, 'four values > 0')
+        require(0 <= self.validation_fraction < 0.5, 'validation_fraction',
+                self.validation_fraction, 'in [0, 0.5)')
+
+    @property
+    def max_horizon(self) -> int:
+        return max(self.horizons)
+
+
+@dataclass
+class RolloutHistory:
+    horizon: list[int] = field(default_factory=list)
+    train_loss: list[float] = field(default_factory=list)
+    validation_loss: list[float] = field(default_factory=list)
+    """At the curriculum's full horizon, every epoch (comparable across epochs)."""
+    best_epoch: int = -1
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class PairIndex:
+    """Pairs as (episode, branch) rows into the episodes' step responses."""
+
+    rows: NDArray[np.int64]
+    """(n, 2)"""
+
+
+def pair_split(episodes: list[Episode], steps: list[StepResponses | None], window: int,
+               horizon: int, fold: int, folds: int = 10) -> tuple[PairIndex, PairIndex]:
+    """Training and test pairs of fold `fold` (contiguous blocks of the concatenated rows, as
+    `train.fold_split`): a training pair's rows, window and branch, never touch the test
+    block; a test pair lies inside it."""
+    require(0 <= fold < folds, 'fold', fold, f'in [0, {folds})')
+    require(len(steps) == len(episodes), 'steps', len(steps), f'{len(episodes)} entries')
+    offsets = episode_offsets(episodes)
+    total = int(offsets[-1])
+    first_test, last_test = fold * total // folds, (fold + 1) * total // folds
+    train, test = [], []
+    for e, branches in enumerate(steps):
+        if branches is None or branches.horizon < horizon:
+            continue
+        start = offsets[e] + branches.start - (window - 1)
+        end = offsets[e] + branches.start + horizon
+        usable = branches.start - (window - 1) >= 0
+        inside = usable & (start >= first_test) & (end < last_test)
+        touches = (end >= first_test) & (start < last_test)
+        rows = np.arange(len(branches))
+        train += [(e, b) for b in rows[usable & ~touches]]
+        test += [(e, b) for b in rows[inside]]
+    as_index = (lambda r: PairIndex(np.array(r, dtype=np.int64).reshape(-1, 2)))
+    return as_index(train), as_index(test)
+
+
+class PairTensors:
+    """Scaled base and branch sequences of pairs, ready for the roll-out.
+
+    window (n, L, 11): the base window ending at t0 (its last column's u is the base input);
+    branch_u0 (n, 3): the branch's input at t0; base_rows / branch_rows (n, H, 11): rows
+    t0+1..t0+H of each (u, y, d; y is the truth); inputs (n,): the stepped input.
+    """
+
+    def __init__(self, predictor: Predictor, episodes: list[Episode],
+                 steps: list[StepResponses | None], index: PairIndex, horizon: int):
+        window = predictor.architecture.window
+        scale = predictor.feature_scaler
+        n = len(index.rows)
+        base = np.empty((n, window + horizon, 11))
+        branch_rows = np.empty((n, horizon, 11))
+        branch_u0 = np.empty((n, 3))
+        inputs = np.empty(n, dtype=np.int64)
+        features = {}
+        for i, (e, b) in enumerate(index.rows):
+            if e not in features:
+                features[e] = episodes[e].features()
+            branches = steps[e]
+            assert branches is not None
+            t0 = int(branches.start[b])
+            base[i] = features[e][t0 - window + 1:t0 + horizon + 1]
+            rows = base[i, window:].copy()
+            rows[:, U_COLUMNS] = np.vstack([branches.u[b, 1:horizon], rows[-1:, U_COLUMNS]])
+            rows[:, Y_COLUMNS] = branches.y[b, 1:horizon + 1]
+            branch_rows[i], branch_u0[i] = rows, branches.u[b, 0]
+            inputs[i] = branches.input[b]
+        u_scale = scale.transform(np.hstack([branch_u0, np.zeros((n, 8))]))[:, U_COLUMNS]
+
+        def tensor(a: NDArray[np.float64]) -> torch.Tensor:
+            return torch.as_tensor(a, dtype=torch.float32)
+        self.window = tensor(scale.transform(base[:, :window]))
+        self.base_rows = tensor(scale.transform(base[:, window:]))
+        self.branch_rows = tensor(scale.transform(branch_rows))
+        self.branch_u0 = tensor(u_scale)
+        self.inputs = torch.as_tensor(inputs)
+
+    def __len__(self) -> int:
+        return int(self.window.shape[0])
+
+
+def rollout(model: RecurrentPredictor, window: torch.Tensor, rows: torch.Tensor,
+            horizon: int) -> torch.Tensor:
+    """Scaled y(t+1..t+H) (B, H, 4) rolled out from `window` (B, L, 11): stage j's window ends
+    at t+j with the data's u and d of that row (`rows[:, j-1]`) and the predicted y, as the
+    MPC builds it (learning.neural_prediction)."""
+    predictions = []
+    for j in range(horizon):
+        y_next = model(window)
+        predictions.append(y_next)
+        if j < horizon - 1:
+            column = torch.cat([rows[:, j, U_COLUMNS], y_next, rows[:, j, D_COLUMNS]], dim=1)
+            window = torch.cat([window[:, 1:], column[:, None]], dim=1)
+    return torch.stack(predictions, dim=1)
+
+
+@dataclass(frozen=True)
+class LossScales:
+    """What the loss divides each error by (the target scaler's units)."""
+
+    level: NDArray[np.float64]
+    """(4,): RolloutConfig.level_tolerance."""
+    response: NDArray[np.float64]
+    """(3, H, 4): RMS of the true response (branch - base) at stage j to each input."""
+    dw_sum: NDArray[np.float64]
+    """(3, H): RMS of the true dry-weight response summed over stages 1..j, per input."""
+
+
+def loss_scales(data: PairTensors, horizon: int, predictor: Predictor,
+                config: RolloutConfig) -> LossScales:
+    span = predictor.target_scaler.high - predictor.target_scaler.low
+    level = np.asarray(config.level_tolerance, dtype=float) / np.where(span > 0, span, 1.0)
+    base_y = data.base_rows[:, :horizon, Y_COLUMNS].numpy()
+    delta = data.branch_rows[:, :horizon, Y_COLUMNS].numpy() - base_y
+    response = np.stack([np.sqrt(np.mean(delta[data.inputs.numpy() == i] ** 2, axis=0))
+                         if np.any(data.inputs.numpy() == i) else np.ones((horizon, 4))
+                         for i in range(3)])
+    # Floor: a response that is zero in the data (CO2 has no effect on temperature) is
+    # measured against a tenth of that output's typical response to the inputs at that stage,
+    # not divided by zero; that would make it outweigh every other term.
+    response = np.maximum(response, 0.1 * response.mean(axis=0, keepdims=True))
+    sums = np.cumsum(delta[..., 0], axis=1)
+    dw_sum = np.stack([np.sqrt(np.mean(sums[data.inputs.numpy() == i] ** 2, axis=0))
+                       if np.any(data.inputs.numpy() == i) else np.ones(horizon)
+                       for i in range(3)])
+    dw_sum = np.maximum(dw_sum, 0.1 * dw_sum.mean(axis=0, keepdims=True))
+    return LossScales(level=level, response=np.maximum(response, 1e-9),
+                      dw_sum=np.maximum(dw_sum, 1e-9))
+
+
+def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tensor,
+                horizon: int, scales: LossScales, config: RolloutConfig,
+                device: torch.device) -> torch.Tensor:
+    """The three terms on the pairs `batch`, summed with their weights."""
+    window = data.window[batch].to(device)
+    branch_window = window.clone()
+    branch_window[:, -1, U_COLUMNS] = data.branch_u0[batch].to(device)
+    base_rows, branch_rows = data.base_rows[batch].to(device), data.branch_rows[batch].to(device)
+    both = rollout(model, torch.cat([window, branch_window]),
+                   torch.cat([base_rows, branch_rows]), horizon)
+    base, branch = both[:len(batch)], both[len(batch):]
+    weight = torch.tensor(config.output_weights, dtype=torch.float32, device=device)
+    level_scale = torch.as_tensor(scales.level, dtype=torch.float32, device=device)
+    truth_base, truth_branch = base_rows[:, :horizon, Y_COLUMNS], branch_rows[:, :horizon,
+                                                                              Y_COLUMNS]
+    level = (((base - truth_base) / level_scale) ** 2
+             + ((branch - truth_branch) / level_scale) ** 2) / 2
+    response_scale = torch.as_tensor(scales.response[:, :horizon], dtype=torch.float32,
+                                     device=device)[data.inputs[batch].to(device)]
+    error = (branch - base) - (truth_branch - truth_base)
+    response = (error / response_scale) ** 2
+    total = torch.mean((level + config.response_weight * response) * weight)
+    if config.dw_sum_weight:
+        dw_scale = torch.as_tensor(scales.dw_sum[:, horizon - 1], dtype=torch.float32,
+                                   device=device)[data.inputs[batch].to(device)]
+        total = total + config.dw_sum_weight * weight[0] * torch.mean(
+            (error[:, :, 0].sum(dim=1) / dw_scale) ** 2)
+    return total
+
+
+def train_rollout(predictor: Predictor, episodes: list[Episode],
+                  steps: list[StepResponses | None], index: PairIndex, config: RolloutConfig,
+                  *, progress: Callable[[int, int, float], None] | None = None
+                  ) -> tuple[Predictor, RolloutHistory]:
+    """Fine-tune `predictor` (a copy; its scalers and architecture are kept) on the roll-out
+    loss over the pairs `index`. progress(epoch, pairs_done, running_loss) as in train."""
+    torch.manual_seed(config.seed)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    rng = np.random.default_rng(config.seed)
+    device = _device(config.device)
+    require(len(index.rows) >= 2, 'pairs', len(index.rows), '>= 2 training pairs')
+    order = rng.permutation(len(index.rows))
+    n_val = int(round(len(order) * config.validation_fraction))
+    train_rows = PairIndex(index.rows[np.sort(order[n_val:])])
+    val_rows = PairIndex(index.rows[np.sort(order[:n_val])])
+    horizon = config.max_horizon
+    data = PairTensors(predictor, episodes, steps, train_rows, horizon)
+    val = PairTensors(predictor, episodes, steps, val_rows, horizon) if n_val else None
+    scales = loss_scales(data, horizon, predictor, config)
+    model = RecurrentPredictor(predictor.architecture)
+    model.load_state_dict(predictor.model.state_dict())
+    model = model.to(device)
+    # No dropout along the roll-out: the MPC rolls the network out without it, and noise
+    # compounded over 24 stages would be a different model.
+    model.eval()
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    scheduler = torch.optim.lr_scheduler.ExponentialLR(optimiser, gamma=config.lr_gamma)
+    history = RolloutHistory()
+    best, best_state = math.inf, None
+    t0 = time.perf_counter()
+    for epoch, h in enumerate(config.horizons):
+        count = min(config.pairs_per_epoch, len(data))
+        draw = torch.as_tensor(rng.choice(len(data), count, replace=False))
+        total, done = 0.0, 0
+        for b, first in enumerate(range(0, count, config.batch)):
+            batch = draw[first:first + config.batch]
+            optimiser.zero_grad()
+            loss = pair_losses(model, data, batch, h, scales, config, device)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
+            optimiser.step()
+            total += float(loss.detach()) * len(batch)
+            done += len(batch)
+            if progress is not None and b % 10 == 9:
+                progress(epoch, done, total / done)
+        scheduler.step()
+        history.horizon.append(h)
+        history.train_loss.append(total / max(done, 1))
+        if val is not None:
+            with torch.no_grad():
+                val_loss = float(np.mean([
+                    float(pair_losses(model, val, torch.arange(i, min(i + 256, len(val))),
+                                      horizon, scales, config, device))
+                    for i in range(0, len(val), 256)]))
+            history.validation_loss.append(val_loss)
+            # Only epochs at the full horizon compete: a shorter one has not learned it yet.
+            if h == horizon and val_loss < best:
+                best, history.best_epoch = val_loss, epoch
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        if progress is not None:
+            progress(epoch, -1, history.train_loss[-1])
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    elif val is None:
+        history.best_epoch = len(config.horizons) - 1
+    history.seconds = time.perf_counter() - t0
+    model = model.to('cpu').eval()
+    return Predictor(model, predictor.feature_scaler, predictor.target_scaler,
+                     predictor.features, dict(predictor.info)), history
+
+
+def rollout_rmse_pairs(predictor: Predictor, episodes: list[Episode],
+                       steps: list[StepResponses | None], index: PairIndex, horizon: int
+                       ) -> dict[str, list[float]]:
+    """Physical RMSE per output after `horizon` steps along the base sequences, and of the
+    response (branch - base), on the pairs `index` (e.g. the test fold's)."""
+    data = PairTensors(predictor, episodes, steps, index, horizon)
+    model = predictor.model.eval()
+    with torch.no_grad():
+        both = rollout(model, torch.cat([data.window, _branch_window(data)]),
+                       torch.cat([data.base_rows, data.branch_rows]), horizon)
+    n = len(data)
+    inverse = predictor.target_scaler.inverse
+    base = inverse(both[:n, -1].double().numpy())
+    branch = inverse(both[n:, -1].double().numpy())
+    truth_base = inverse(data.base_rows[:, horizon - 1, Y_COLUMNS].double().numpy())
+    truth_branch = inverse(data.branch_rows[:, horizon - 1, Y_COLUMNS].double().numpy())
+    return {'rollout': np.sqrt(np.mean((base - truth_base) ** 2, axis=0)).tolist(),
+            'response': np.sqrt(np.mean(((branch - base) - (truth_branch - truth_base)) ** 2,
+                                        axis=0)).tolist(),
+            'response_true_rms': np.sqrt(np.mean((truth_branch - truth_base) ** 2,
+                                                 axis=0)).tolist()}
+
+
+def _branch_window(data: PairTensors) -> torch.Tensor:
+    window = data.window.clone()
+    window[:, -1, U_COLUMNS] = data.branch_u0
+    return window

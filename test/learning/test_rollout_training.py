@@ -1,0 +1,190 @@
+"""Roll-out training: the MPC's own roll-out in torch, the loss over it, step-response data."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.learning.checkpoints import Predictor
+from greenhouse_ros.learning.dataset import (Episode, plan_scenarios, run_episode,
+                                             step_responses, StepResponseConfig, StepResponses)
+from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
+from greenhouse_ros.learning.rollout_training import (loss_scales, pair_losses, pair_split,
+                                                      PairIndex, PairTensors, rollout,
+                                                      RolloutConfig, train_rollout)
+from greenhouse_ros.learning.scaling import MinMaxScaler
+from greenhouse_ros.plant.plant import ACTUATOR_MAX
+
+
+@pytest.fixture(scope='module')
+def episode():
+    """Two days of the MPC's closed loop on synthetic weather (a real plant record)."""
+    scenario = replace(plan_scenarios(['synthetic'], days=40, seed=3)[1], days=2.0, horizon=6)
+    return run_episode(scenario)
+
+
+def tiny_predictor(episode, window=3, seed=0):
+    torch.manual_seed(seed)
+    architecture = Architecture(arch='gru', window=window, hidden=3, layers=1, head=4,
+                                residual=True, change_scale=(0.01, 0.05, 0.02, 0.03))
+    model = RecurrentPredictor(architecture).eval()
+    scaler = MinMaxScaler.fit(episode.features())
+    return Predictor(model, scaler, MinMaxScaler(scaler.low[3:7], scaler.high[3:7]))
+
+
+def test_step_responses_replay_the_episode_and_step_one_input_within_the_range(episode):
+    config = StepResponseConfig(count=40, horizon=8, first_row=4)
+    branches = step_responses(episode, config, seed=5)
+    assert 35 <= len(branches) <= 40 and branches.horizon == 8
+    for b in range(len(branches)):
+        t0, which = int(branches.start[b]), int(branches.input[b])
+        recorded = episode.u[t0:t0 + 8]
+        changed = np.flatnonzero(np.any(branches.u[b] != recorded, axis=0))
+        assert changed.tolist() == [which]   # one input, the one named
+        assert np.all(branches.u[b] >= 0) and np.all(branches.u[b] <= ACTUATOR_MAX)
+        np.testing.assert_array_equal(branches.y[b, 0], episode.y[t0])
+    # The same draw with the input left alone is the episode itself: the state a row's
+    # outputs determine reproduces the recorded rows.
+    same = step_responses(episode, replace(config, size=(1e-12, 1e-12)), seed=5)
+    for b in range(len(same)):
+        t0 = int(same.start[b])
+        np.testing.assert_allclose(same.y[b], episode.y[t0:t0 + 9], rtol=1e-9, atol=1e-9)
+
+
+def test_torch_rollout_is_the_mpcs_rollout_computed_by_hand(episode):
+    predictor = tiny_predictor(episode)
+    features = episode.features()
+    t0, horizon, window = 10, 5, 3
+    scale = predictor.feature_scaler
+    start = torch.as_tensor(scale.transform(features[t0 - window + 1:t0 + 1])[None],
+                            dtype=torch.float32)
+    rows = torch.as_tensor(scale.transform(features[t0 + 1:t0 + horizon + 1])[None],
+                           dtype=torch.float32)
+    with torch.no_grad():
+        got = predictor.target_scaler.inverse(
+            rollout(predictor.model, start, rows, horizon)[0].double().numpy())
+    # By hand: window of stage j = recorded columns up to t0, then rows t0+1..t0+j with the
+    # recorded u and d and the predicted y.
+    columns = features[t0 - window + 1:t0 + 1].copy()
+    expected = []
+    for j in range(horizon):
+        y_next = predictor.predict(columns[None])[0]
+        expected.append(y_next)
+        column = features[t0 + j + 1].copy()
+        column[3:7] = y_next
+        columns = np.vstack([columns[1:], column])
+    np.testing.assert_allclose(got, np.array(expected), rtol=1e-5, atol=1e-5)
+
+
+def test_the_loss_is_the_three_terms_computed_by_hand(episode):
+    predictor = tiny_predictor(episode, seed=1)
+    branches = step_responses(episode, StepResponseConfig(count=12, horizon=4, first_row=3),
+                              seed=2)
+    index = PairIndex(np.array([(0, b) for b in range(len(branches))]))
+    data = PairTensors(predictor, [episode], [branches], index, 4)
+    config = RolloutConfig(horizons=(4,), response_weight=0.7, dw_sum_weight=0.4,
+                           output_weights=(2.0, 1.0, 0.5, 1.0),
+                           level_tolerance=(0.1, 10.0, 0.3, 1.0))
+    scales = loss_scales(data, 4, predictor, config)
+    with torch.no_grad():
+        got = float(pair_losses(predictor.model, data, torch.arange(len(data)), 4, scales,
+                                config, torch.device('cpu')))
+    # By hand, in the target scaler's units, with the predictor's own numpy roll-out.
+    features = episode.features()
+    to_scaled = predictor.target_scaler.transform
+    total, sums = [], []
+    for b in range(len(branches)):
+        t0 = int(branches.start[b])
+        trajectories = {}
+        for name, u in (('base', episode.u[t0:t0 + 4]), ('branch', branches.u[b])):
+            columns = features[t0 - 2:t0 + 1].copy()
+            columns[-1, :3] = u[0]
+            predicted = []
+            for j in range(4):
+                y_next = predictor.predict(columns[None])[0]
+                predicted.append(y_next)
+                column = features[t0 + j + 1].copy()
+                column[3:7] = y_next
+                if j + 1 < 4:
+                    column[:3] = u[j + 1]
+                columns = np.vstack([columns[1:], column])
+            trajectories[name] = to_scaled(np.array(predicted))
+        truth_base = to_scaled(episode.y[t0 + 1:t0 + 5])
+        truth_branch = to_scaled(branches.y[b, 1:])
+        span = predictor.target_scaler.high - predictor.target_scaler.low
+        tolerance = np.array([0.1, 10.0, 0.3, 1.0]) / span
+        level = (((trajectories['base'] - truth_base) / tolerance) ** 2
+                 + ((trajectories['branch'] - truth_branch) / tolerance) ** 2) / 2
+        response = (((trajectories['branch'] - trajectories['base'])
+                     - (truth_branch - truth_base)) / scales.response[branches.input[b]]) ** 2
+        total.append((level + 0.7 * response) * np.array([2.0, 1.0, 0.5, 1.0]))
+        dw_error = ((trajectories['branch'] - trajectories['base'])
+                    - (truth_branch - truth_base))[:, 0].sum()
+        sums.append((dw_error / scales.dw_sum[branches.input[b], -1]) ** 2)
+    expected = float(np.mean(total)) + 0.4 * 2.0 * float(np.mean(sums))
+    assert got == pytest.approx(expected, rel=1e-4)
+
+
+def test_training_pairs_never_touch_the_held_out_fold(episode):
+    episodes = [episode, episode, episode]
+    branches = step_responses(episode, StepResponseConfig(count=60, horizon=6, first_row=5),
+                              seed=4)
+    steps: list[StepResponses | None] = [branches, None, branches]
+    lengths = [len(e.y) for e in episodes]
+    offsets = np.cumsum([0] + lengths)
+    for fold in (0, 5, 9):
+        train, test = pair_split(episodes, steps, 4, 6, fold)
+        first, last = fold * offsets[-1] // 10, (fold + 1) * offsets[-1] // 10
+        for e, b in train.rows:
+            assert e != 1
+            t0 = offsets[e] + branches.start[b]
+            assert t0 + 6 < first or t0 - 3 >= last
+        for e, b in test.rows:
+            t0 = offsets[e] + branches.start[b]
+            assert first <= t0 - 3 and t0 + 6 < last
+        assert len(train.rows) + len(test.rows) <= 2 * len(branches)
+    with pytest.raises(ConfigError, match='steps'):
+        pair_split(episodes, steps[:2], 4, 6, 0)
+
+
+def test_rollout_training_lowers_the_loss_and_keeps_the_scalers(episode):
+    predictor = tiny_predictor(episode, seed=2)
+    before = {k: v.clone() for k, v in predictor.model.state_dict().items()}
+    branches = step_responses(episode, StepResponseConfig(count=80, horizon=6, first_row=3),
+                              seed=6)
+    index = PairIndex(np.array([(0, b) for b in range(len(branches))]))
+    config = RolloutConfig(horizons=(2, 6, 6, 6, 6, 6, 6, 6), batch=8, lr=3e-2,
+                           pairs_per_epoch=60,
+                           validation_fraction=0.25)
+    trained, history = train_rollout(predictor, [episode], [branches], index, config)
+    assert history.horizon == [2, 6, 6, 6, 6, 6, 6, 6]
+    assert history.best_epoch >= 1   # only full-horizon epochs compete
+    data = PairTensors(predictor, [episode], [branches], index, 6)
+    scales = loss_scales(data, 6, predictor, config)
+    with torch.no_grad():
+        losses = [float(pair_losses(p.model, data, torch.arange(len(data)), 6, scales, config,
+                                    torch.device('cpu'))) for p in (predictor, trained)]
+    assert losses[1] < 0.85 * losses[0]
+    assert history.validation_loss[-1] < history.validation_loss[1]
+    assert trained.feature_scaler is predictor.feature_scaler
+    assert trained.architecture == predictor.architecture
+    # A new model: the one it started from is left as it was.
+    assert all(torch.equal(v, before[k]) for k, v in predictor.model.state_dict().items())
+    assert trained.model is not predictor.model
+
+
+def test_rollout_config_names_the_bad_field():
+    with pytest.raises(ConfigError, match='horizons'):
+        RolloutConfig(horizons=(4, 0))
+    with pytest.raises(ConfigError, match='response_weight'):
+        RolloutConfig(response_weight=-1.0)
+    with pytest.raises(ConfigError, match='size'):
+        StepResponseConfig(size=(0.5, 0.1))
+
+
+def test_short_episodes_are_refused_for_step_responses():
+    tiny = Episode(d=np.ones((10, 4)), u=np.zeros((10, 3)), y=np.ones((10, 4)))
+    with pytest.raises(ConfigError, match='too short'):
+        step_responses(tiny, StepResponseConfig(horizon=24), seed=0)
