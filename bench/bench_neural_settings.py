@@ -1,7 +1,7 @@
 """One neural controller on a scenario under several MPCConfig settings, side by side.
 
 Usage: python bench/bench_neural_settings.py --controller gru --horizon 24 --scenario paper-week
-       [--days D] [--start 2014-03-04] SETTING [SETTING ...]
+       [--days D] [--start 2014-03-04] [--checkpoint PATH] SETTING [SETTING ...]
 Each SETTING is '-' (the defaults, NEURAL_MPC) or comma-separated key=value pairs of
 MPCConfig fields, plus night_low, day_low and rh_max for the backed-off bounds, e.g.
 'move_weight=10' or 'night_low=10,day_low=15,rh_max=85' (no back-off). Prints one line of
@@ -46,6 +46,7 @@ def main() -> None:
     parser.add_argument('--scenario', default='paper-week')
     parser.add_argument('--start', help="override the scenario's start (YYYY-MM-DD)")
     parser.add_argument('--days', type=float, help="override the scenario's length")
+    parser.add_argument('--checkpoint', default='', help='default: the shipped model')
     parser.add_argument('settings', nargs='+')
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
@@ -55,7 +56,8 @@ def main() -> None:
           f'({weather.start:%Y-%m-%d} +{len(weather) / 96:g} d)')
     for setting in args.settings:
         config = config_from(setting)
-        controller = make_controller(args.controller, horizon=args.horizon, mpc_config=config)
+        controller = make_controller(args.controller, horizon=args.horizon, mpc_config=config,
+                                     checkpoint=args.checkpoint)
         s = score(run_closed_loop(controller, weather, forecast_steps=args.horizon))
         print(f'{setting:40s} EPI {s.epi_hfl_m2:.3f} temp {s.temp_violation_pct:5.2f} % '
               f'hum {s.hum_violation_pct:5.2f} % heating {s.heating_kwh_m2:6.2f} kWh m-2 '

@@ -19,7 +19,7 @@ from greenhouse_ros.wiring import make_weather
 
 SCENARIO_DIRS = (Path(__file__).resolve().parents[1] / 'config' / 'scenarios',   # source tree
                  Path(sys.prefix) / 'share' / 'greenhouse_ros' / 'config' / 'scenarios')
-SCENARIOS = ('paper-week', 'season-40', 'synthetic')
+SCENARIOS = ('paper-week', 'season-40', 'synthetic-40', 'bleiswijk-autumn', 'synthetic')
 """The scenarios shipped with the package (README, "Neural MPC")."""
 
 

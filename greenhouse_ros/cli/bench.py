@@ -1,11 +1,16 @@
 """`greenhouse-ros bench table`: the paper's Table 5 on our scenarios, beside the paper's own.
 
-Every controller (the van Henten MPC24, then GRU and LSTM at each horizon) runs on the same
-scenario through the same in-process loop (`simulate`'s, bit-identical to the ROS graph). Each
-run is kept in OUT/<scenario>/<controller>/ (trajectory.csv, scores.json) and is not rerun when
-present, so an interrupted table resumes. Written per scenario: table5.md (ours, then the
-paper's numbers), table5.json, and figures (states with bounds, controls, weather; one panel per
-controller family).
+Every controller (the oracle, the van Henten MPC24 and the thermostat, then GRU and LSTM at
+each horizon) runs on the same scenario through the same in-process loop (`simulate`'s,
+bit-identical to the ROS graph). Each run is kept in OUT/<scenario>/<controller>/
+(trajectory.csv, scores.json) and is not rerun when present, so an interrupted table resumes.
+Written per scenario: table5.md (ours, then the paper's numbers), table5.json, and figures
+(states with bounds, controls, weather; one panel per controller family).
+
+Two columns read each EPI against the baselines: its share of the oracle's (the upper bound),
+and its share of MPC24's gain over the thermostat, (EPI - EPI_rule) / (EPI_MPC24 - EPI_rule):
+EPI carries a fixed 1.8 Hfl m-2 and the crop grows under any sane control, so plain ratios all
+look close to 100 %.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ from greenhouse_ros.scores import (markdown_table, read_scores_json, score, Scor
 from greenhouse_ros.wiring import controller_name, make_controller, NEURAL, scenario_name
 
 HORIZONS = (6, 12, 18, 24, 30)
+BASELINES = (('oracle', 0), ('mpc', 24), ('rule', 0))
+"""The rows every table starts with: the EPI limit, the paper's MPC24 and the thermostat."""
 PAPER_TABLE5 = {   # the paper's Table 5 (its own 7-day scenario): the columns it reports
     'LSTM6': (45.66, 0.93, 1.44, 17.71, 1.70, 1.65, 11.44, 27),
     'GRU6': (49.65, 0.64, 0.99, 15.45, 1.76, 1.63, 11.44, 19),
@@ -66,7 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     if any(h < 1 for h in args.horizons):
         raise ConfigError(f'horizons={args.horizons!r}: each must be >= 1')
-    runs = [('mpc', 24)] + [(m, h) for m in args.models for h in args.horizons]
+    runs = list(BASELINES) + [(m, h) for m in args.models for h in args.horizons]
     for name in args.scenario:
         scenario = load_scenario(name)
         if args.days is not None:
@@ -100,7 +107,7 @@ def _run_or_load(family: str, horizon: int, scenario: ScenarioConfig, out: Path,
                                     controller=controller_name(family, horizon),
                                     scenario=scenario_name(weather)),
                 read_scores_json(folder / 'scores.json'))
-    controller = make_controller(family, horizon=horizon, backend=args.backend)
+    controller = make_controller(family, horizon=horizon, backend=args.backend, weather=weather)
     folder.mkdir(parents=True, exist_ok=True)
     label = f'{controller.name} {scenario.name}'
     t0 = time.perf_counter()
@@ -110,7 +117,7 @@ def _run_or_load(family: str, horizon: int, scenario: ScenarioConfig, out: Path,
         def progress(k: int) -> None:
             bar.update(1)
             interrupt.check()
-        trajectory = run_closed_loop(controller, weather, forecast_steps=horizon,
+        trajectory = run_closed_loop(controller, weather, forecast_steps=horizon or 24,
                                      scenario=scenario_name(weather), progress=progress)
     print(f'{label}: {time.perf_counter() - t0:.0f} s', file=sys.stderr)
     scores = score(trajectory)
@@ -119,15 +126,31 @@ def _run_or_load(family: str, horizon: int, scenario: ScenarioConfig, out: Path,
     return trajectory, scores
 
 
+SHARE_COLUMNS = ("EPI of the oracle's [%]", "Gain over rule, of MPC24's [%]")
+
+
+def epi_shares(rows: list[Scores]) -> dict[str, list[float]]:
+    """Per row: its EPI as a share of the oracle's, and its gain over the thermostat as a share
+    of MPC24's [%] (NaN where a baseline is missing)."""
+    epi = {r.controller: r.epi_hfl_m2 for r in rows}
+    oracle, mpc, rule = (epi.get(name, math.nan) for name in ('oracle', 'mpc24', 'rule'))
+    return {'epi_share_of_oracle_pct': [100.0 * r.epi_hfl_m2 / oracle for r in rows],
+            'gain_share_of_mpc24_pct': [100.0 * (r.epi_hfl_m2 - rule) / (mpc - rule)
+                                        if mpc != rule else math.nan for r in rows]}
+
+
 def table_markdown(scenario: ScenarioConfig, rows: list[Scores]) -> str:
     paper_head = '| Model | ' + ' | '.join(PAPER_COLUMNS) + ' |'
     paper_rule = '|---|' + '|'.join('---:' for _ in PAPER_COLUMNS) + '|'
     paper_rows = [f'| {name} | ' + ' | '.join(f'{v:g}' for v in values) + ' |'
                   for name, values in PAPER_TABLE5.items()]
+    shares = epi_shares(rows)
     return '\n'.join([
         f'## Table 5 on {scenario.name}: {scenario.description or scenario_label(scenario)}',
         '',
-        markdown_table(rows, label='Model', names=[r.controller.upper() for r in rows]),
+        markdown_table(rows, label='Model', names=[r.controller.upper() for r in rows],
+                       extra=[(title, values, '.1f') for title, values
+                              in zip(SHARE_COLUMNS, shares.values())]),
         '',
         "## The paper's Table 5 (its own 7-day scenario, its machine)",
         '',
@@ -142,7 +165,10 @@ def table_json(scenario: ScenarioConfig, rows: list[Scores]) -> dict[str, object
     def clean(data: Mapping[str, object]) -> dict[str, object]:
         return {k: (None if isinstance(v, float) and math.isnan(v) else v)
                 for k, v in data.items()}
-    return {'scenario': vars(scenario), 'ours': [clean(r.as_dict()) for r in rows],
+    shares = epi_shares(rows)
+    return {'scenario': vars(scenario),
+            'ours': [clean({**r.as_dict(), **{key: values[i] for key, values in shares.items()}})
+                     for i, r in enumerate(rows)],
             'paper': {name: dict(zip(PAPER_COLUMNS, values))
                       for name, values in PAPER_TABLE5.items()}}
 
@@ -161,7 +187,9 @@ def write_family_figures(trajectories: list[Trajectory], out: Path) -> list[Path
 
     families: dict[str, list[Trajectory]] = {}
     for t in trajectories:
-        families.setdefault(t.controller.rstrip('0123456789') or t.controller, []).append(t)
+        family = t.controller.rstrip('0123456789') or t.controller
+        families.setdefault('baselines' if family in ('oracle', 'mpc', 'rule') else family,
+                            []).append(t)
     bounds = OutputBounds()
     paths = []
     for what, names, rows in (('states', OUTPUT_NAMES, 4), ('controls', INPUT_NAMES, 3)):

@@ -34,15 +34,22 @@ TABLE_COLUMNS = (
 
 
 def markdown_table(rows: Iterable[Scores], *, label: str = 'Controller',
-                   names: Sequence[str] | None = None) -> str:
-    """A Markdown table with one row per run and the columns of TABLE_COLUMNS."""
+                   names: Sequence[str] | None = None,
+                   extra: Sequence[tuple[str, Sequence[float], str]] = ()) -> str:
+    """A Markdown table with one row per run and the columns of TABLE_COLUMNS; `extra`
+    columns (title, one value per row, format) follow the EPI column."""
     rows = list(rows)
     names = list(names) if names is not None else [r.controller for r in rows]
-    head = f'| {label} | ' + ' | '.join(title for _, title, _ in TABLE_COLUMNS) + ' |'
-    rule = '|---|' + '|'.join('---:' for _ in TABLE_COLUMNS) + '|'
-    body = [f'| {name} | ' + ' | '.join(_cell(getattr(r, key), fmt)
-                                        for key, _, fmt in TABLE_COLUMNS) + ' |'
-            for name, r in zip(names, rows)]
+    after = [key for key, _, _ in TABLE_COLUMNS].index('epi_hfl_m2') + 1
+    titles = [title for _, title, _ in TABLE_COLUMNS]
+    titles[after:after] = [title for title, _, _ in extra]
+    head = f'| {label} | ' + ' | '.join(titles) + ' |'
+    rule = '|---|' + '|'.join('---:' for _ in titles) + '|'
+    body = []
+    for i, (name, r) in enumerate(zip(names, rows)):
+        cells = [_cell(getattr(r, key), fmt) for key, _, fmt in TABLE_COLUMNS]
+        cells[after:after] = [_cell(float(values[i]), fmt) for _, values, fmt in extra]
+        body.append(f'| {name} | ' + ' | '.join(cells) + ' |')
     return '\n'.join([head, rule, *body])
 
 

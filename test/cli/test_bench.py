@@ -39,10 +39,23 @@ def test_bench_table_writes_ours_beside_the_papers_and_resumes(tmp_path, capsys)
     assert main(argv) == 0
     folder = tmp_path / 'synthetic'
     text = (folder / 'table5.md').read_text()
-    assert '| MPC24 |' in text and '| GRU6 |' in text
+    assert '| MPC24 |' in text and '| GRU6 |' in text and '| ORACLE |' in text
     assert "The paper's Table 5" in text and '| GRU24 | 62.93 |' in text
+    assert "EPI of the oracle's [%]" in text and "Gain over rule, of MPC24's [%]" in text
     data = json.loads((folder / 'table5.json').read_text())
-    assert [row['controller'] for row in data['ours']] == ['mpc24', 'gru6']
+    assert [row['controller'] for row in data['ours']] == ['oracle', 'mpc24', 'rule', 'gru6']
+    rows = {row['controller']: row for row in data['ours']}
+    assert rows['oracle']['epi_share_of_oracle_pct'] == pytest.approx(100.0)
+    assert rows['mpc24']['gain_share_of_mpc24_pct'] == pytest.approx(100.0)
+    assert rows['rule']['gain_share_of_mpc24_pct'] == pytest.approx(0.0, abs=1e-9)
+    gru = rows['gru6']
+    assert gru['epi_share_of_oracle_pct'] == pytest.approx(
+        100 * gru['epi_hfl_m2'] / rows['oracle']['epi_hfl_m2'])
+    assert gru['gain_share_of_mpc24_pct'] == pytest.approx(
+        100 * (gru['epi_hfl_m2'] - rows['rule']['epi_hfl_m2'])
+        / (rows['mpc24']['epi_hfl_m2'] - rows['rule']['epi_hfl_m2']))
+    # Six hours of a young crop leave the oracle nothing to gain beyond its solver's tolerance.
+    assert rows['oracle']['epi_hfl_m2'] >= rows['mpc24']['epi_hfl_m2'] - 1e-6
     assert data['paper']['MPC24']['EPI [Hfl m-2]'] == 1.86
     for name in ('table5_states.png', 'table5_controls.png', 'table5_weather.png'):
         assert (folder / name).stat().st_size > 10_000
