@@ -149,6 +149,12 @@ def main(args: argparse.Namespace) -> int:
         predictor = init
         info.update({k: init.info[k] for k in ('config', 'history') if k in init.info})
         info['init'] = {'checkpoint': str(args.init), 'data': init.info.get('data')}
+        # The roll-out phases the checkpoint went through before this one, oldest first.
+        earlier = list(init.info.get('rollout_earlier', []))
+        if 'rollout' in init.info:
+            earlier.append(init.info['rollout'])
+        if earlier:
+            info['rollout_earlier'] = earlier
     if args.rollout_horizons:
         rollout_config = RolloutConfig(
             horizons=tuple(args.rollout_horizons), batch=args.rollout_batch, lr=args.rollout_lr,
@@ -199,7 +205,8 @@ def main(args: argparse.Namespace) -> int:
         print('| that response itself, RMS | – | '
               + ' | '.join(f'{v:.4g}' for v in pairs['response_true_rms']) + ' |')
     predictor.info = {**{k: v for k, v in predictor.info.items()
-                         if k not in ('input_response', 'rollout', 'init')}, **info}
+                         if k not in ('input_response', 'rollout', 'rollout_earlier', 'init')},
+                      **info}
     if not args.no_response_report:
         from greenhouse_ros.learning.neural_prediction import NeuralPrediction
         from greenhouse_ros.learning.response import response_report

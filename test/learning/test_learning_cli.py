@@ -61,6 +61,8 @@ def test_rollout_training_from_step_responses_and_the_response_report(tiny_datas
     assert 'one-step epochs' not in result.stdout and 'Input responses of gru' in result.stdout
     meta = json.loads(second.with_suffix('.json').read_text())
     assert meta['architecture']['window'] == 4 and meta['init']['checkpoint'] == str(first)
+    assert [stage['history']['horizon'] for stage in meta['rollout_earlier']] == [[2, 8]]
+    assert meta['rollout']['history']['horizon'] == [8]
     response = meta['input_response']
     assert 0 <= response['sign_agreement'] <= 1 and 'dw_co2_day_3h' in response['key_errors']
     assert len(response['pairs']) == 2 * 2 * 3 * 4   # day/night x horizons x inputs x outputs
