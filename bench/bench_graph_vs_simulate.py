@@ -31,6 +31,8 @@ def main() -> None:
     parser.add_argument('--controller', default='mpc', choices=('mpc', 'rule'))
     args = parser.parse_args()
     exe = shutil.which('greenhouse-ros', path=str(Path(sys.executable).parent))
+    if exe is None:
+        raise SystemExit('greenhouse-ros is not installed beside this Python (tools/install.sh)')
     with tempfile.TemporaryDirectory() as tmp:
         common = ['--controller', args.controller, '--days', str(args.days), '--no-figures']
         t_sim = timed([exe, 'simulate', *common, '--out', f'{tmp}/sim'])

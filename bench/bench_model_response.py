@@ -6,7 +6,10 @@ Scores each model (default: the shipped GRU and LSTM) on the fixed input-respons
 young and grown crop; a step in each input; the change of every output after 3 h and 6 h), and
 prints a summary row per model, then with --full each model's table beside van Henten's. The
 economic MPC sums dry weight over its horizon, so the dry-weight columns are what it pays or
-saves for: growth from CO2 by day, and the loss (respiration) from heating at night.
+saves for: growth from CO2 by day, and the loss (respiration) from heating at night. The last
+columns put what each input's step is worth to the MPC's objective (q_y times the summed
+dry-weight response over 6 h) against that step's own cost: where the model's value errs by more
+than 1, the optimiser buys or refuses the input for growth that is not there.
 """
 
 import argparse
@@ -17,6 +20,9 @@ from greenhouse_ros.learning.neural_prediction import NeuralPrediction
 from greenhouse_ros.learning.response import response_report, ResponseReport
 
 
+PERIODS = ('day', 'night')
+
+
 def summary_row(name: str, report: ResponseReport) -> str:
     errors = report.key_errors()
     checks = report.true.size
@@ -25,7 +31,10 @@ def summary_row(name: str, report: ResponseReport) -> str:
     return (f'| {name} | {checks - len(report.sign_failures())} / {checks} | '
             f'{day.model_mean:+.4f} ({day.true_mean:+.4f}) | '
             f'{night.model_mean:+.4f} ({night.true_mean:+.4f}) | '
-            + ' | '.join(f'{v:.0%}' for v in errors.values()) + ' |')
+            + ' | '.join(f'{v:.0%}' for v in errors.values()) + ' | '
+            + ' | '.join(', '.join(f'{v["error_over_cost"]:.1f}'
+                                   for v in report.values(period).values())
+                         for period in PERIODS) + ' |')
 
 
 def main() -> None:
@@ -41,8 +50,9 @@ def main() -> None:
     first = next(iter(reports.values()))
     keys = list(first.key_errors())
     print('| model | signs right | dw from CO2 by day, 3 h [g m-2] (van Henten) | dw from '
-          'heating at night, 3 h (van Henten) | ' + ' | '.join(keys) + ' |')
-    print('|---|---:|---:|---:|' + '---:|' * len(keys))
+          'heating at night, 3 h (van Henten) | ' + ' | '.join(keys)
+          + ''.join(f' | value error / step cost, CO2, vent, heat, {p}' for p in PERIODS) + ' |')
+    print('|---|---:|---:|---:|' + '---:|' * (len(keys) + len(PERIODS)))
     for name, report in reports.items():
         print(summary_row(name, report))
     if args.full:

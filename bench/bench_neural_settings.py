@@ -2,6 +2,8 @@
 
 Usage: python bench/bench_neural_settings.py --controller gru --horizon 24 --scenario paper-week
        [--days D] [--start 2014-03-04] [--checkpoint PATH] SETTING [SETTING ...]
+`--controller van_henten` runs the same solver settings with the van Henten model inside: the
+neural MPC's ceiling with a perfect model (what its solver and back-off alone cost).
 Each SETTING is '-' (the defaults, NEURAL_MPC) or comma-separated key=value pairs of
 MPCConfig fields, plus night_low, day_low and rh_max for the backed-off bounds, e.g.
 'move_weight=10' or 'night_low=10,day_low=15,rh_max=85' (no back-off). Prints one line of
@@ -13,7 +15,7 @@ import argparse
 from dataclasses import fields, replace
 
 from greenhouse_ros.closed_loop import run_closed_loop
-from greenhouse_ros.control import MPCConfig
+from greenhouse_ros.control import Controller, EconomicMPC, MPCConfig, VanHentenPrediction
 from greenhouse_ros.scenarios import load_scenario
 from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_controller, NEURAL_MPC
@@ -41,7 +43,7 @@ def config_from(setting: str) -> MPCConfig:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--controller', choices=('gru', 'lstm'), default='gru')
+    parser.add_argument('--controller', choices=('gru', 'lstm', 'van_henten'), default='gru')
     parser.add_argument('--horizon', type=int, default=24)
     parser.add_argument('--scenario', default='paper-week')
     parser.add_argument('--start', help="override the scenario's start (YYYY-MM-DD)")
@@ -56,8 +58,13 @@ def main() -> None:
           f'({weather.start:%Y-%m-%d} +{len(weather) / 96:g} d)')
     for setting in args.settings:
         config = config_from(setting)
-        controller = make_controller(args.controller, horizon=args.horizon, mpc_config=config,
-                                     checkpoint=args.checkpoint)
+        controller: Controller
+        if args.controller == 'van_henten':   # the neural MPC's solver with the true model
+            controller = EconomicMPC(VanHentenPrediction(),
+                                     replace(config, horizon=args.horizon, expand=True))
+        else:
+            controller = make_controller(args.controller, horizon=args.horizon,
+                                         mpc_config=config, checkpoint=args.checkpoint)
         s = score(run_closed_loop(controller, weather, forecast_steps=args.horizon))
         print(f'{setting:40s} EPI {s.epi_hfl_m2:.3f} temp {s.temp_violation_pct:5.2f} % '
               f'hum {s.hum_violation_pct:5.2f} % heating {s.heating_kwh_m2:6.2f} kWh m-2 '
