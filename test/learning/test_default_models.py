@@ -64,3 +64,21 @@ def test_shipped_model_predicts_growth_under_varying_outdoor_co2(arch, measured_
         assert result.rmse_physical[j] < result.persistence_rmse_physical[j], result
     for j in (1, 2, 3):
         assert result.rmse_physical[j] < result.persistence_rmse_physical[j] / 2.5, result
+
+
+@pytest.mark.parametrize('arch', ['gru', 'lstm'])
+def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch):
+    """What the input-response benchmark holds the shipped models to (README, "Shipped
+    models"): the climate's answer to heating, ventilation and CO2 dosing right in sign at
+    every benchmark state, dry weight's answer to heating at night within 30 % of van
+    Henten's, and the signs of at least 80 % of all checks. Dry weight's answer to CO2 by day
+    is not held here: it is not right yet (README)."""
+    from greenhouse_ros.learning.neural_prediction import NeuralPrediction
+    from greenhouse_ros.learning.response import response_report, RESPONSE_HORIZONS
+    report = response_report(NeuralPrediction(load_default(arch)), arch)
+    for steps in RESPONSE_HORIZONS:
+        for which, output in (('u_heat', 'y_temp'), ('u_vent', 'y_temp'), ('u_co2', 'y_co2')):
+            assert report.pair(which, output, steps).sign_agreement == 1.0, (which, output)
+    errors = report.key_errors()
+    assert errors['dw_heat_night_3h'] < 0.3 and errors['dw_heat_night_6h'] < 0.3, errors
+    assert report.summary()['sign_agreement'] >= 0.8
