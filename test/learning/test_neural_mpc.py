@@ -73,12 +73,15 @@ def test_neural_controllers_respect_bounds_and_rate_limits_on_every_step(name, w
     assert np.all(trajectory.ok[:-1]), [trajectory.status[k] for k in range(16)]
 
 
-def test_a_real_time_iteration_that_takes_no_step_is_a_failure(weather):
-    # Held to 1e-10, HiGHS declares its QP a 'Solve error'; sqpmethod then returns its starting
-    # point and reports only its iteration limit, which alone would read as a normal outcome.
+def test_a_real_time_iteration_that_takes_no_step_is_a_failure(weather, monkeypatch):
+    # When its QP fails (found with HiGHS at its own 1e-7 tolerance: a 'Solve error'),
+    # sqpmethod returns its starting point and reports only its iteration limit, which alone
+    # would read as a normal outcome. Forced here whatever the model: qrqp with no iterations
+    # fails every QP (HiGHS at 1e-10 failed with the models shipped before, not with these).
+    monkeypatch.setitem(economic_mpc._QUIET_QP, 'qrqp',
+                        {**economic_mpc._QUIET_QP['qrqp'], 'max_iter': 0})
     mpc = EconomicMPC(NeuralPrediction(load_default('gru')),
-                      replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0,
-                              qp_feasibility_tolerance=1e-10))
+                      replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0, qp_solver='qrqp'))
     measurement = Measurement(0, np.array([15.0, 700.0, 15.0, 70.0]), np.zeros(3))
     u, status = mpc.act(measurement, weather.forecast(0, SHORT))
     assert not status.ok and status.reason == economic_mpc.RTI_NO_STEP, status
