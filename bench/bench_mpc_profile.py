@@ -3,6 +3,9 @@ and Jacobian, Hessian), the QP, the line search, the solver's own work, and the 
 
 Usage: python bench/bench_mpc_profile.py [--controllers gru24 lstm24 mpc24]
        [--scenario season-40] [--start 2014-03-04] [--days 0.5] [--backend casadi]
+       [--rti-method sqpmethod direct]
+`--rti-method` profiles each neural controller once per real-time-iteration method
+(MPCConfig.rti_method); the van Henten MPC solves with IPOPT either way.
 Runs each controller's closed loop (`simulate`'s, in-process) over the same stretch, one after
 the other, and prints per component the median and p95 over the steps [ms] and its share of
 the median step. Components come from CasADi's own solver statistics (wall time per function,
@@ -17,6 +20,7 @@ did not solve would time the wrong thing.
 
 import argparse
 from collections import defaultdict
+from dataclasses import replace
 import re
 import time
 from typing import Any, Callable
@@ -25,10 +29,11 @@ import numpy as np
 
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import EconomicMPC
+from greenhouse_ros.control.economic_mpc import RTI_METHODS
 from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.scenarios import load_scenario, ScenarioConfig
 from greenhouse_ros.scores import score
-from greenhouse_ros.wiring import make_controller
+from greenhouse_ros.wiring import make_controller, NEURAL, NEURAL_MPC
 
 LAST = ('solver, own work', 'set-up', 'Python around', 'step')
 NESTED = {'nlp_fg': 'linesearch'}
@@ -115,6 +120,8 @@ def main() -> None:
     parser.add_argument('--start', help="override the scenario's start (YYYY-MM-DD)")
     parser.add_argument('--days', type=float, default=0.5)
     parser.add_argument('--backend', choices=NETWORK_BACKENDS, default='casadi')
+    parser.add_argument('--rti-method', nargs='+', choices=RTI_METHODS,
+                        default=[NEURAL_MPC.rti_method])
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     overrides: dict[str, Any] = {'days': args.days}
@@ -123,10 +130,13 @@ def main() -> None:
     weather = ScenarioConfig(**{**vars(scenario), **overrides}).make_weather()
     print(f'{args.scenario}: {weather.start:%Y-%m-%d} +{len(weather) / 96:g} d '
           f'({len(weather)} steps), {args.backend} back-end; times in ms\n')
-    for name in args.controllers:
+    runs = [(name, method) for name in args.controllers
+            for method in (args.rti_method if split_name(name)[0] in NEURAL else [''])]
+    for name, method in runs:
         family, horizon = split_name(name)
+        config = replace(NEURAL_MPC, rti_method=method) if method else None
         controller = make_controller(family, horizon=horizon, backend=args.backend,
-                                     weather=weather)
+                                     mpc_config=config, weather=weather)
         mpc = getattr(controller, 'primary', controller)
         if not isinstance(mpc, EconomicMPC):
             raise SystemExit(f'{name}: not an economic MPC, nothing to profile')
@@ -140,7 +150,8 @@ def main() -> None:
                                               -medians[k]))
         median_step = float(np.median([r['step'] for r in rows]))
         fallbacks = sum(step['fallback'] for step in profiler.steps)
-        print(f'### {name}: {len(rest)} steps after the first (that one: '
+        label = f'{name}, {method}' if method else name
+        print(f'### {label}: {len(rest)} steps after the first (that one: '
               f'{1e3 * first["step"]:.0f} ms), fallbacks {fallbacks:.0f}, EPI '
               f'{score(trajectory).epi_hfl_m2:.3f}\n')
         print('| component | median | p95 | share of the median step [%] |')

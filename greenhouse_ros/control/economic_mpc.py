@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from greenhouse_ros.control.base import ControlStatus, Measurement
 from greenhouse_ros.control.constraints import InputLimits, OutputBounds
 from greenhouse_ros.control.prediction import History, PredictionModel
+from greenhouse_ros.control.rti import NLPFunctions, RealTimeIteration
 from greenhouse_ros.errors import require
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
@@ -36,6 +37,7 @@ RTI_NO_STEP = 'no step: the QP failed or the line search rejected its step'
 a zero step when the QP solver fails and still reports its iteration limit, so this is checked
 on the iterate itself."""
 SOLVERS = ('ipopt', 'rti')
+RTI_METHODS = ('sqpmethod', 'direct')
 HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
 
 # Soft bounds: (name, output index, sense: +1 upper / -1 lower, normalising range).
@@ -135,6 +137,9 @@ class MPCConfig:
     Levenberg-Marquardt damping of the step; the optimum does not change)."""
     parallel_threads: int = 1
     """Threads that evaluate the horizon's stages of a lifted network model at once."""
+    rti_method: str = 'sqpmethod'
+    """Real-time iteration: 'sqpmethod' (CasADi's) or 'direct' (`control/rti.py`: the same
+    Gauss-Newton step and line search without sqpmethod's second Jacobian per iteration)."""
     move_weight: float = 0.0
     """Quadratic penalty on the plan's input moves (each divided by u_max), in units of the
     normalised objective: smoother plans (a network's optimum can zigzag the inputs). 0: the
@@ -160,6 +165,10 @@ class MPCConfig:
                 'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
         require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')
         require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
+        require(self.rti_method in RTI_METHODS, 'rti_method', self.rti_method,
+                f'one of {RTI_METHODS}')
+        require(not (self.rti_method == 'direct' and self.hessian != 'gauss-newton'),
+                'hessian', self.hessian, "'gauss-newton' with rti_method='direct'")
         # HiGHS refuses feasibility tolerances outside [1e-10, inf).
         require(self.qp_feasibility_tolerance >= 1e-10, 'qp_feasibility_tolerance',
                 self.qp_feasibility_tolerance, '>= 1e-10')
@@ -228,6 +237,7 @@ class EconomicMPC:
             f += c.move_weight * ca.sumsqr(w[:, 1:] - w[:, :-1])
         options: dict[str, Any] = {'print_time': False, 'error_on_fail': False,
                                    'expand': c.expand}
+        derivatives: dict[str, ca.Function] = {}
         if self._lift_outputs:
             g, derivatives = self._lifted_constraints(x, p, f, g, y_next_sym, windows)
             wanted = ('jac_g', 'grad_f') if c.solver == 'ipopt' else ('jac_fg',)
@@ -235,6 +245,13 @@ class EconomicMPC:
         nlp: dict[str, Any] = {'x': x, 'f': f, 'g': g, 'p': p}
         if c.hessian == 'gauss-newton':
             options['hess_lag'] = self._gauss_newton_hessian(x, p, f, g, 3 * n + nl * n)
+        self._blocks = {'w': (0, 3), 'z': (3 * n, nl), 's': (3 * n + nl * n, _NS)}
+        self._g_blocks = {'moves': (0, 3), 'defects': (3 * n, nl),
+                          'soft': (3 * n + nl * n, _NS)}
+        self._solver: Any   # a CasADi nlpsol, or the direct RTI called the same way
+        if c.solver == 'rti' and c.rti_method == 'direct':
+            self._solver = self._direct_rti(x, p, f, g, derivatives, options['hess_lag'])
+            return
         if c.solver == 'ipopt':
             options.update({
                 'ipopt.print_level': 0, 'ipopt.sb': 'yes',
@@ -255,9 +272,21 @@ class EconomicMPC:
                 options['convexify_strategy'] = 'regularize'
         self._solver = ca.nlpsol('economic_mpc', 'ipopt' if c.solver == 'ipopt' else
                                  'sqpmethod', nlp, options)
-        self._blocks = {'w': (0, 3), 'z': (3 * n, nl), 's': (3 * n + nl * n, _NS)}
-        self._g_blocks = {'moves': (0, 3), 'defects': (3 * n, nl),
-                          'soft': (3 * n + nl * n, _NS)}
+
+    def _direct_rti(self, x: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX,
+                    derivatives: dict[str, ca.Function], hessian: ca.Function
+                    ) -> RealTimeIteration:
+        """The real-time iteration of `control/rti.py` over this NLP's own functions."""
+        c = self.config
+        jac_fg = derivatives.get('jac_fg') or ca.Function(
+            'nlp_jac_fg', [x, p], [f, ca.gradient(f, x), g, ca.jacobian(g, x)])
+        fg = ca.Function('nlp_fg', [x, p], [f, g])
+        if c.expand:
+            jac_fg, fg, hessian = jac_fg.expand(), fg.expand(), hessian.expand()
+        return RealTimeIteration(NLPFunctions(jac_fg, fg, hessian), c.qp_solver,
+                                 {'error_on_fail': False, **_qp_options(c)},
+                                 iterations=c.sqp_iterations,
+                                 line_search_steps=c.line_search_steps)
 
     def _map(self, function: ca.Function) -> ca.Function:
         threads = self.config.parallel_threads

@@ -1,0 +1,69 @@
+"""The direct real-time iteration (control/rti.py) takes sqpmethod's step, with one Jacobian."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from greenhouse_ros.closed_loop import run_closed_loop
+from greenhouse_ros.control import economic_mpc, EconomicMPC, VanHentenPrediction
+from greenhouse_ros.wiring import make_weather, NEURAL_MPC
+
+HORIZON = 6
+
+
+@pytest.fixture(scope='module')
+def weather():
+    return make_weather('synthetic', days=0.5)
+
+
+def _prediction(name):
+    if name == 'van_henten':
+        return VanHentenPrediction()
+    from greenhouse_ros.learning.default_models import load_default
+    from greenhouse_ros.learning.neural_prediction import NeuralPrediction
+    return NeuralPrediction(load_default(name))
+
+
+def _run(name, method, weather, steps, **settings):
+    config = replace(NEURAL_MPC, horizon=HORIZON, max_wall_time_s=60.0, rti_method=method,
+                     expand=name == 'van_henten', **settings)
+    mpc = EconomicMPC(_prediction(name), config)
+    calls = []
+    solver = mpc._solver
+    original = solver.__call__
+
+    def counted(**arguments):
+        result = original(**arguments)
+        calls.append(solver.stats())
+        return result
+    mpc._solver = type('Counted', (), {'__call__': lambda self, **a: counted(**a),
+                                       'stats': lambda self: solver.stats()})()
+    trajectory = run_closed_loop(mpc, weather, steps=steps, forecast_steps=HORIZON)
+    return trajectory, calls
+
+
+@pytest.mark.parametrize('name', ['van_henten', 'gru'])
+@pytest.mark.parametrize('line_search_steps', [3, 0])
+def test_direct_rti_follows_sqpmethod_step_for_step(name, line_search_steps, weather):
+    """The same closed loop, cold start (ten iterations) included, to rounding."""
+    runs = {method: _run(name, method, weather, 24, line_search_steps=line_search_steps)
+            for method in ('sqpmethod', 'direct')}
+    (a, calls_a), (b, calls_b) = runs['sqpmethod'], runs['direct']
+    assert np.all(a.ok[:-1]) and np.all(b.ok[:-1])
+    assert np.max(np.abs(a.u[:-1] - b.u[:-1])) < 1e-6
+    assert np.max(np.abs(a.y - b.y)) < 1e-6
+    # ... with one constraint Jacobian per iteration where sqpmethod needs two
+    warm_a, warm_b = calls_a[-1], calls_b[-1]
+    assert warm_a['n_call_nlp_jac_fg'] == 2 and warm_b['n_call_nlp_jac_fg'] == 1
+    assert warm_b['iter_count'] == 1 and warm_b['return_status'] in economic_mpc.RTI_SUCCESS
+
+
+def test_a_failed_qp_is_a_failure_that_says_so(weather, monkeypatch):
+    # sqpmethod hides a failed QP behind its iteration limit (the MPC's "no step" check);
+    # the direct iteration stops at the failure and names it.
+    monkeypatch.setitem(economic_mpc._QUIET_QP, 'qrqp',
+                        {**economic_mpc._QUIET_QP['qrqp'], 'max_iter': 0})
+    trajectory, calls = _run('van_henten', 'direct', weather, 2, qp_solver='qrqp')
+    assert not trajectory.ok[0] and trajectory.status[0].startswith('QP failed: ')
+    assert calls[0]['iter_count'] == 0 and not calls[0]['success']
