@@ -35,6 +35,8 @@ BACKENDS = {
 SOLVERS = {
     'casadi, RTI, HiGHS at its own 1e-7 tolerance': ('casadi', replace(
         NEURAL_MPC, qp_feasibility_tolerance=1e-7), GENEROUS_S),
+    "casadi, RTI by CasADi's sqpmethod": ('casadi', replace(NEURAL_MPC, rti_method='sqpmethod'),
+                                          GENEROUS_S),
     'casadi, RTI without line search': ('casadi', replace(NEURAL_MPC, line_search_steps=0),
                                         GENEROUS_S),
     'casadi, RTI 2 SQP steps': ('casadi', replace(NEURAL_MPC, sqp_iterations=2), GENEROUS_S),

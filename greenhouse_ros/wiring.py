@@ -28,6 +28,9 @@ loop only (`simulate`, `bench table`), not the ROS graph."""
 NEURAL_MPC = MPCConfig(
     solver='rti', hessian='gauss-newton', qp_solver='highs', regularization=0.1,
     sqp_iterations=1, line_search_steps=3, parallel_threads=2, expand=False, tol=1e-4,
+    # sqpmethod's step without its second Jacobian (control/rti.py): the same closed loop,
+    # GRU24 5.459 on season-40 either way, in 0.7 of the time (bench/bench_mpc_profile.py).
+    rti_method='direct',
     # Backed-off bounds: the network's errors over a horizon are of order 0.5-1 °C and 2-3 %
     # (models/MODEL_CARD.md); the plant is scored on the true ones. Half a degree and 1 % kept
     # violations under 0.2 % on paper-week and season-40 (README, "Back-off").

@@ -167,7 +167,8 @@ class MPCConfig:
         require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
         require(self.rti_method in RTI_METHODS, 'rti_method', self.rti_method,
                 f'one of {RTI_METHODS}')
-        require(not (self.rti_method == 'direct' and self.hessian != 'gauss-newton'),
+        require(not (self.solver == 'rti' and self.rti_method == 'direct'
+                     and self.hessian != 'gauss-newton'),
                 'hessian', self.hessian, "'gauss-newton' with rti_method='direct'")
         # HiGHS refuses feasibility tolerances outside [1e-10, inf).
         require(self.qp_feasibility_tolerance >= 1e-10, 'qp_feasibility_tolerance',

@@ -57,6 +57,14 @@ class RealTimeIteration:
     def stats(self) -> dict[str, Any]:
         return dict(self._stats)
 
+    def get_function(self, name: str) -> ca.Function:
+        """The NLP's functions under sqpmethod's names (nlp_jac_fg, nlp_fg, nlp_hess_l)."""
+        functions = {'nlp_jac_fg': self._f.jac_fg, 'nlp_fg': self._f.fg,
+                     'nlp_hess_l': self._f.hessian}
+        if name not in functions:
+            raise KeyError(f'{name!r}: the direct real-time iteration has {sorted(functions)}')
+        return functions[name]
+
     def __call__(self, x0: Any, p: Any, lbx: Any, ubx: Any, lbg: Any, ubg: Any,
                  lam_x0: Any = None, lam_g0: Any = None) -> dict[str, Any]:
         times: dict[str, float] = defaultdict(float)

@@ -124,3 +124,4 @@ def test_bad_configuration_names_the_field(field, value):
 def test_the_direct_real_time_iteration_needs_the_gauss_newton_hessian():
     with pytest.raises(ConfigError, match="hessian='exact'"):
         MPCConfig(solver='rti', rti_method='direct', hessian='exact')
+    MPCConfig(solver='ipopt', rti_method='direct', hessian='exact')   # IPOPT: no matter

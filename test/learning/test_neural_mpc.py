@@ -78,10 +78,12 @@ def test_a_real_time_iteration_that_takes_no_step_is_a_failure(weather, monkeypa
     # sqpmethod returns its starting point and reports only its iteration limit, which alone
     # would read as a normal outcome. Forced here whatever the model: qrqp with no iterations
     # fails every QP (HiGHS at 1e-10 failed with the models shipped before, not with these).
+    # The default 'direct' iteration names a failed QP itself (test/control/test_rti.py).
     monkeypatch.setitem(economic_mpc._QUIET_QP, 'qrqp',
                         {**economic_mpc._QUIET_QP['qrqp'], 'max_iter': 0})
     mpc = EconomicMPC(NeuralPrediction(load_default('gru')),
-                      replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0, qp_solver='qrqp'))
+                      replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0, qp_solver='qrqp',
+                              rti_method='sqpmethod'))
     measurement = Measurement(0, np.array([15.0, 700.0, 15.0, 70.0]), np.zeros(3))
     u, status = mpc.act(measurement, weather.forecast(0, SHORT))
     assert not status.ok and status.reason == economic_mpc.RTI_NO_STEP, status
