@@ -117,8 +117,8 @@ class MPCConfig:
     Hessian alone, plus `regularization`: no second derivatives of the model, which for a
     network are most of the cost of an iteration)."""
     solver: str = 'ipopt'
-    """'ipopt' (interior point, solved to `tol`) or 'rti' (real-time iteration: CasADi's
-    sqpmethod taking `sqp_iterations` QP steps from the shifted previous solution)."""
+    """'ipopt' (interior point, solved to `tol`) or 'rti' (real-time iteration:
+    `sqp_iterations` QP steps from the shifted previous solution, by `rti_method`)."""
     sqp_iterations: int = 1
     """QP steps per sample of the real-time iteration (more when it starts cold)."""
     line_search_steps: int = 3
