@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenhouse_ros.control.base import ControlStatus, Measurement
+from greenhouse_ros.control.codegen import compiled
 from greenhouse_ros.control.constraints import InputLimits, OutputBounds
 from greenhouse_ros.control.prediction import History, PredictionModel
 from greenhouse_ros.control.rti import NLPFunctions, RealTimeIteration
@@ -140,6 +141,10 @@ class MPCConfig:
     rti_method: str = 'sqpmethod'
     """Real-time iteration: 'sqpmethod' (CasADi's) or 'direct' (`control/rti.py`: the same
     Gauss-Newton step and line search without sqpmethod's second Jacobian per iteration)."""
+    generated_code: bool = False
+    """Direct real-time iteration: evaluate the NLP's functions as compiled C
+    (`control/codegen.py`: built once per model and setting, about 2 minutes for GRU24, then
+    cached; its step then takes 0.78-0.92 of the VM's here), or in CasADi's VM."""
     move_weight: float = 0.0
     """Quadratic penalty on the plan's input moves (each divided by u_max), in units of the
     normalised objective: smoother plans (a network's optimum can zigzag the inputs). 0: the
@@ -170,6 +175,10 @@ class MPCConfig:
         require(not (self.solver == 'rti' and self.rti_method == 'direct'
                      and self.hessian != 'gauss-newton'),
                 'hessian', self.hessian, "'gauss-newton' with rti_method='direct'")
+        require(not self.generated_code or (self.solver == 'rti'
+                                            and self.rti_method == 'direct'),
+                'generated_code', self.generated_code,
+                "only with solver='rti' and rti_method='direct'")
         # HiGHS refuses feasibility tolerances outside [1e-10, inf).
         require(self.qp_feasibility_tolerance >= 1e-10, 'qp_feasibility_tolerance',
                 self.qp_feasibility_tolerance, '>= 1e-10')
@@ -284,6 +293,8 @@ class EconomicMPC:
         fg = ca.Function('nlp_fg', [x, p], [f, g])
         if c.expand:
             jac_fg, fg, hessian = jac_fg.expand(), fg.expand(), hessian.expand()
+        if c.generated_code:
+            jac_fg, fg = compiled(jac_fg), compiled(fg)
         return RealTimeIteration(NLPFunctions(jac_fg, fg, hessian), c.qp_solver,
                                  {'error_on_fail': False, **_qp_options(c)},
                                  iterations=c.sqp_iterations,

@@ -114,7 +114,7 @@ def test_warm_start_needs_fewer_iterations():
 @pytest.mark.parametrize('field, value', [
     ('horizon', 0), ('horizon', 2.5), ('q_y', -1.0), ('shooting', 'triple'),
     ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0), ('move_weight', -1.0),
-    ('qp_feasibility_tolerance', 0.0), ('rti_method', 'fast'),
+    ('qp_feasibility_tolerance', 0.0), ('rti_method', 'fast'), ('generated_code', True),
 ])
 def test_bad_configuration_names_the_field(field, value):
     with pytest.raises(ConfigError, match=f'{field}={value!r}'):
