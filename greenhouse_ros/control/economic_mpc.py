@@ -111,6 +111,15 @@ class MPCConfig:
     """IPOPT convergence tolerance."""
     max_iter: int = 200
     """IPOPT iteration limit per solve."""
+    mu_init: float = 1e-7
+    """IPOPT's initial barrier parameter. A warm start sits next to the previous optimum, so
+    a small barrier (with `warm_start_push`) lets IPOPT finish in a few iterations: MPC24's
+    median solve 4.3-7.2 ms instead of 14.6-16.3 (mu_init 1e-3, IPOPT's push 1e-3) on
+    paper-week, season-40, synthetic-40 and bleiswijk-autumn, the same EPI to 1e-4 and no
+    more violations (README, "Where a step's time goes")."""
+    warm_start_push: float = 1e-9
+    """How far IPOPT moves a warm start into the interior of its bounds (its
+    warm_start_bound_push, _mult_bound_push and _slack_bound_push)."""
     max_wall_time_s: float = 2.0
     """Time budget per solve [s]; beyond it the fallback acts."""
     hessian: str = 'exact'
@@ -161,6 +170,8 @@ class MPCConfig:
                 "'multiple' or 'single'")
         require(self.tol > 0, 'tol', self.tol, '> 0')
         require(self.max_iter >= 0, 'max_iter', self.max_iter, '>= 0')
+        require(self.mu_init > 0, 'mu_init', self.mu_init, '> 0')
+        require(self.warm_start_push > 0, 'warm_start_push', self.warm_start_push, '> 0')
         require(self.max_wall_time_s > 0, 'max_wall_time_s', self.max_wall_time_s, '> 0')
         require(self.hessian in HESSIANS, 'hessian', self.hessian, f'one of {HESSIANS}')
         require(self.solver in SOLVERS, 'solver', self.solver, f'one of {SOLVERS}')
@@ -268,7 +279,9 @@ class EconomicMPC:
                 'ipopt.tol': c.tol, 'ipopt.acceptable_tol': max(1e-4, 10 * c.tol),
                 'ipopt.max_iter': c.max_iter, 'ipopt.max_wall_time': c.max_wall_time_s,
                 'ipopt.linear_solver': 'mumps', 'ipopt.warm_start_init_point': 'yes',
-                'ipopt.mu_init': 1e-3,
+                'ipopt.mu_init': c.mu_init,
+                **{f'ipopt.warm_start_{which}_push': c.warm_start_push
+                   for which in ('bound', 'mult_bound', 'slack_bound')},
                 'ipopt.hessian_approximation': ('limited-memory' if c.hessian == 'limited-memory'
                                                 else 'exact')})
         else:

@@ -115,6 +115,7 @@ def test_warm_start_needs_fewer_iterations():
     ('horizon', 0), ('horizon', 2.5), ('q_y', -1.0), ('shooting', 'triple'),
     ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0), ('move_weight', -1.0),
     ('qp_feasibility_tolerance', 0.0), ('rti_method', 'fast'), ('generated_code', True),
+    ('mu_init', 0.0), ('warm_start_push', -1.0),
 ])
 def test_bad_configuration_names_the_field(field, value):
     with pytest.raises(ConfigError, match=f'{field}={value!r}'):
