@@ -11,11 +11,21 @@
   <maintainer email="maintainers@greenhouse-ros.invalid">greenhouse_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every runtime dependency of requirements.txt by its rosdep key (rosdistro's
+       rosdep/python.yaml; test/test_package.py keeps the two lists in step). mcap has no
+       key of its own: mcap-ros2-support depends on it. The optional l4casadi back-end
+       (requirements-l4casadi.txt) has no key and is not declared. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>casadi-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
