@@ -3,7 +3,7 @@
 `compiled(function)` generates C for a CasADi Function, compiles it with the system compiler
 into a shared library and loads it with `casadi.external`; the library lands in
 GREENHOUSE_ROS_CACHE/codegen (default ~/.cache/greenhouse_ros/codegen) under a hash of the
-function's serialised form, the CasADi version and the compiler flags, so a changed
+function's serialised form, the CasADi version, the compiler flags and the CPU, so a changed
 checkpoint or setting builds a new one and an unchanged one loads at once. Without a
 compiler, or when the build fails, it logs why and returns the function as it was.
 """
