@@ -29,6 +29,8 @@ from greenhouse_ros.scores import markdown_table, score, write_figures, write_sc
 from greenhouse_ros.wiring import controller_name, make_weather, scenario_name
 
 _DAY = re.compile(r'day (\d+(?:\.\d+)?) of')
+EXECUTABLES = ('module', 'ament')
+PACKAGE = 'greenhouse_ros'
 
 
 class GraphError(GreenhouseError, RuntimeError):
@@ -49,6 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--timeout-s', type=float, default=None,
                         help='give up after this wall time [s] (default: none)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    parser.add_argument('--executables', choices=EXECUTABLES, default='module',
+                        help="how nodes start: 'module' (python -m, this installation) or "
+                        "'ament' (lib/greenhouse_ros/<node> of the package's prefix in "
+                        'AMENT_PREFIX_PATH, as `ros2 run` finds them: a colcon install)')
 
 
 def _ros_args(params: Mapping[str, object]) -> list[str]:
@@ -75,17 +81,36 @@ def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller
                                 backend=args.backend, checkpoint=args.checkpoint)
     recorder = MetricsRecorderConfig(bag_path=str(bag), scenario=scenario,
                                      controller=controller, start=start)
-    python = [sys.executable, '-m']
     sim_time = {'use_sim_time': True}   # everyone but the clock's owner
-    return {
-        'metrics_recorder': [*python, 'greenhouse_ros.nodes.metrics_recorder',
-                             *_ros_args({**sim_time, **vars(recorder)})],
-        'plant_sim': [*python, 'greenhouse_ros.nodes.plant_sim', *_ros_args(sim_time)],
-        'nmpc_controller': [*python, 'greenhouse_ros.nodes.nmpc_controller',
-                            *_ros_args({**sim_time, **vars(nmpc)})],
-        'weather_replayer': [*python, 'greenhouse_ros.nodes.weather_replayer',
-                             *_ros_args(vars(replayer))],
-    }
+    parameters = {'metrics_recorder': {**sim_time, **vars(recorder)}, 'plant_sim': sim_time,
+                  'nmpc_controller': {**sim_time, **vars(nmpc)},
+                  'weather_replayer': vars(replayer)}
+    how = getattr(args, 'executables', 'module')
+    return {name: [*node_executable(name, how), *_ros_args(values)]
+            for name, values in parameters.items()}
+
+
+def node_executable(name: str, how: str = 'module') -> list[str]:
+    """The command that starts node `name`: this installation's module, or the executable
+    that `ros2 run greenhouse_ros <name>` would start (lib/<package>/<name> under the
+    package's prefix in the ament index)."""
+    if how == 'module':
+        return [sys.executable, '-m', f'greenhouse_ros.nodes.{name}']
+    try:
+        from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    except ImportError as error:
+        raise GraphError("executables='ament': needs ament_index_python (a ROS 2 install, "
+                         'or pip install ros-jazzy-ament-index-python)') from error
+    try:
+        prefix = Path(get_package_prefix(PACKAGE))
+    except (PackageNotFoundError, OSError) as error:   # OSError: AMENT_PREFIX_PATH unset
+        raise GraphError(f"executables='ament': {PACKAGE} is not in the ament index "
+                         f"(AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r}): "
+                         f'{error}') from error
+    path = prefix / 'lib' / PACKAGE / name
+    if not os.access(path, os.X_OK):
+        raise GraphError(f"executables='ament': {path} is missing or not executable")
+    return [str(path)]
 
 
 def _stop(processes: dict[str, subprocess.Popen], grace_s: float = 20.0) -> None:
