@@ -42,6 +42,7 @@ def test_the_install_tree_has_what_ros2_run_and_launch_need(workspace):
     assert (share / 'package.xml').is_file()
     assert (share / 'launch' / 'greenhouse.launch.py').is_file()
     assert {p.name for p in (share / 'config').glob('*.yaml')} >= {f'{n}.yaml' for n in NODES}
+    assert (share / 'config' / 'foxglove' / 'greenhouse_run.json').is_file()
     site = next((prefix / 'lib').glob('python3*/site-packages/greenhouse_ros'))
     assert (site / 'models' / 'gru_default.pt').is_file()   # package data travels too
 
