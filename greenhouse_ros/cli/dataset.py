@@ -56,8 +56,9 @@ def main(args: argparse.Namespace) -> int:
         done = generate_dataset(scenarios, args.out, jobs=args.jobs,
                                 progress=lambda episode_id: bar.update(1))
     wall = time.perf_counter() - t0
+    on_disk = sum((existing / f'{s.episode_id}.npz').is_file() for s in scenarios)
     print(f'generated {len(done)} episodes ({len(done) * steps} steps) in {wall:.0f} s; '
-          f'{args.out} holds {len(scenarios)} episodes ({len(scenarios) * steps} steps)')
+          f'{args.out} holds {on_disk} episodes ({on_disk * steps} steps)')
     if args.step_responses:
         config = StepResponseConfig(count=args.step_responses, horizon=args.step_horizon,
                                     seed=args.seed)

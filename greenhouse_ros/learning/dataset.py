@@ -72,7 +72,8 @@ class Scenario:
     weather: str
     """'synthetic' or a weather file path."""
     start: str
-    """First day, YYYY-MM-DD (UTC)."""
+    """First time (UTC): YYYY-MM-DD for a cycle that starts at midnight, else
+    YYYY-MM-DDTHH:MM (cycles shorter or longer than whole days)."""
     days: float
     night_temp_c: tuple[float, float]
     day_temp_c: tuple[float, float]
@@ -129,6 +130,11 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
         skip = int(round((midnight - record.start).total_seconds() / record.step_s))
         for i in range((len(record) - skip) // per_episode):
             start = midnight + timedelta(days=i * days)
+            # The id and the start carry the time of day where a cycle does not begin at
+            # midnight: two half-day cycles of one date are two episodes, not one file.
+            at_midnight = start.time() == midnight.time()
+            day_id = f'{start:%Y%m%d}' if at_midnight else f'{start:%Y%m%dT%H%M}'
+            start_text = f'{start:%Y-%m-%d}' if at_midnight else f'{start:%Y-%m-%dT%H:%M}'
             if vary:
                 night_low = float(rng.uniform(8.0, 12.0))
                 day_low = float(rng.uniform(14.0, 17.0))
@@ -140,8 +146,8 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
                 bounds = ((10.0, 15.0), (15.0, 20.0), 85.0)
                 x0 = tuple(float(v) for v in X0)   # type: ignore[assignment]
             scenarios.append(Scenario(
-                episode_id=f'{name}-{start:%Y%m%d}', weather=source,
-                start=f'{start:%Y-%m-%d}', days=days, night_temp_c=bounds[0],
+                episode_id=f'{name}-{day_id}', weather=source,
+                start=start_text, days=days, night_temp_c=bounds[0],
                 day_temp_c=bounds[1], rh_max_pct=bounds[2], x0=x0,
                 perturbation=perturbation if vary else 0.0,
                 seed=int(rng.integers(2 ** 31))))
@@ -151,7 +157,21 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
                 scenarios.append(replace(mpc_episode, episode_id=mpc_episode.episode_id + suffix,
                                          policy='excitation', perturbation=0.0,
                                          seed=int(excitation_rng.integers(2 ** 31))))
+    refuse_duplicate_ids(scenarios)
     return scenarios
+
+
+def refuse_duplicate_ids(scenarios: list[Scenario]) -> None:
+    """Two episodes with one id would be one file on disk (and, in parallel, two writers of
+    it): a plan that holds any is refused, naming them."""
+    seen: dict[str, Scenario] = {}
+    for scenario in scenarios:
+        first = seen.get(scenario.episode_id)
+        seen[scenario.episode_id] = scenario
+        if first is not None:
+            raise ConfigError(f'episode_id={scenario.episode_id!r}: planned twice (weather '
+                              f'{first.weather!r} from {first.start} and {scenario.weather!r} '
+                              f'from {scenario.start}); give each weather source once')
 
 
 _RECORDS: dict[str, Weather] = {}
@@ -270,8 +290,7 @@ def vary_outdoor_co2(weather: Weather, seed: int) -> Weather:
 
 def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = None) -> Episode:
     """Run one scenario's closed loop and return its arrays (T = steps + 1 rows)."""
-    weather = _open(scenario.weather, datetime.strptime(scenario.start, '%Y-%m-%d'),
-                    scenario.days)
+    weather = _open(scenario.weather, datetime.fromisoformat(scenario.start), scenario.days)
     if scenario.policy not in POLICIES:
         raise ConfigError(f'{scenario.episode_id}: policy={scenario.policy!r}, expected one of '
                           f'{", ".join(POLICIES)}')
@@ -309,6 +328,7 @@ def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 
     Resumable: episodes already on disk are kept, partial files of an interrupted run are
     redone; the manifest must describe the same scenarios.
     """
+    refuse_duplicate_ids(scenarios)
     out = Path(out)
     episodes = out / 'episodes'
     episodes.mkdir(parents=True, exist_ok=True)

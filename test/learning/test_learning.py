@@ -175,6 +175,30 @@ def test_paper_preset_is_the_papers():
         TrainConfig(batch=0)
 
 
+def test_half_day_cycles_are_episodes_of_their_own_from_their_own_start():
+    # Ids were the start date alone: the two half days of a date were one file (and with
+    # --jobs 2, two writers of one partial file), and both started at midnight.
+    from greenhouse_ros.learning.dataset import plan_scenarios, run_episode
+    from greenhouse_ros.weather import synthetic_weather
+    plan = plan_scenarios(['synthetic'], days=0.5)[:4]
+    assert [s.episode_id for s in plan] == ['synthetic-20140101', 'synthetic-20140101T1200',
+                                            'synthetic-20140102', 'synthetic-20140102T1200']
+    assert plan[1].start == '2014-01-01T12:00'
+    noon = synthetic_weather(start=datetime(2014, 1, 1, 12), days=0.5)
+    episode = run_episode(plan[1])
+    np.testing.assert_array_equal(episode.d[:len(noon)], noon.d)   # T = steps + 1 rows
+
+
+def test_a_plan_with_one_episode_id_twice_is_refused(tmp_path):
+    from greenhouse_ros.learning.dataset import generate_dataset, plan_scenarios
+    with pytest.raises(ConfigError, match="episode_id='synthetic-20140101': planned twice"):
+        plan_scenarios(['synthetic', 'synthetic'], days=40)
+    one = plan_scenarios(['synthetic'], days=0.5)[:1]
+    with pytest.raises(ConfigError, match='planned twice'):
+        generate_dataset(one + one, tmp_path / 'd')
+    assert not (tmp_path / 'd').exists()   # refused before anything is written
+
+
 def test_dataset_scenarios_vary_and_stay_agronomic():
     from greenhouse_ros.learning.dataset import plan_scenarios
     scenarios = plan_scenarios(['synthetic'], days=40, seed=1)

@@ -23,6 +23,8 @@ def tiny_dataset(tmp_path_factory):
     result = run('dataset', '--weather', 'synthetic', '--days', '0.5', '--limit', '4',
                  '--out', str(out), '--jobs', '2')
     assert 'generated 4 episodes (192 steps)' in result.stdout
+    assert 'holds 4 episodes (192 steps)' in result.stdout
+    assert len(list((out / 'episodes').glob('*.npz'))) == 4   # four ids, four files
     again = run('dataset', '--weather', 'synthetic', '--days', '0.5', '--limit', '4',
                 '--out', str(out))
     assert 'generated 0 episodes' in again.stdout
