@@ -23,6 +23,8 @@ from numpy.typing import NDArray
 
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.plant.names import DISTURBANCE_NAMES, INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+from greenhouse_ros.plant.plant import ACTUATOR_MAX
+from greenhouse_ros.weather.weather import VALID_RANGE
 
 CLOCK_TOPIC = '/clock'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
@@ -39,6 +41,26 @@ deadline in real-time mode shows in the bag as an applied control without a matc
 METRIC_FIELDS = ('temp_violation_pct', 'hum_violation_pct', 'epi_hfl_m2', 'dry_matter_g_m2',
                  'heating_kwh_m2', 'co2_kg_m2', 'rejected_messages')
 """Running scores published by metrics_recorder (units in the names, SPEC §6)."""
+
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    **VALID_RANGE,                                    # outdoor weather, as its loaders hold it
+    'y_dw': (0.0, 2000.0), 'y_co2': (0.0, 10000.0),  # g m-2, ppm
+    'y_temp': (-40.0, 70.0), 'y_rh': (0.0, 150.0),   # °C, % (the model knows no condensation)
+    'x_dw': (0.0, 2.0), 'x_co2': (0.0, 0.02),        # kg m-2, kg m-3
+    'x_temp': (-40.0, 70.0), 'x_hum': (0.0, 0.1),    # °C, kg m-3
+    # Inputs: a value the plant would saturate is still a control; ten times the actuator's
+    # maximum, or below minus its maximum, is a fault.
+    **{name: (-float(high), 10.0 * float(high)) for name, high in zip(INPUT_NAMES, ACTUATOR_MAX)},
+    'solve_time_s': (0.0, 3600.0), 'iterations': (0.0, 1e6), 'ok': (0.0, 1.0),
+    'fallback': (0.0, float(max(FALLBACK_CODES.values()))), 'out_of_training_range': (0.0, 1.0),
+    'temp_violation_pct': (0.0, 100.0), 'hum_violation_pct': (0.0, 100.0),
+    'epi_hfl_m2': (-1000.0, 1000.0), 'dry_matter_g_m2': (0.0, 2000.0),
+    'heating_kwh_m2': (0.0, 1e5), 'co2_kg_m2': (0.0, 1e4), 'rejected_messages': (0.0, 1e15),
+}
+"""Physical range of every contract field [its unit]: a receiver rejects (and counts) a
+message with a value outside, as it does a non-finite one, so that a 1e308 or a -50 °C
+measurement never becomes a row of the record (decode; encode checks finiteness only, so a
+node never fails on its own output)."""
 
 
 @dataclass(frozen=True)
@@ -140,7 +162,20 @@ def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
                             f'consecutive from {int(step)}')
     values = table[:, 1:]
     _check_finite(topic, int(step), values)
+    _check_plausible(topic, int(step), values)
     return Sample(int(step), values[0] if topic.rows_label == 'sample' else values)
+
+
+def _check_plausible(topic: Topic, step: int, table: NDArray[np.float64]) -> None:
+    for col, name in enumerate(topic.fields):
+        low, high = PLAUSIBLE[name]
+        bad = np.flatnonzero((table[:, col] < low) | (table[:, col] > high))
+        if bad.size:
+            row = int(bad[0])
+            where = f'[{row}]' if topic.rows_label != 'sample' else ''
+            raise ContractError(f'{topic.name}: step {step}{where}: {name}='
+                                f'{float(table[row, col])!r} is outside its plausible range '
+                                f'[{low:g}, {high:g}]')
 
 
 def _check_finite(topic: Topic, step: int, table: NDArray[np.float64]) -> None:

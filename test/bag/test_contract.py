@@ -17,7 +17,8 @@ def test_vector_round_trip_and_layout():
 
 
 def test_forecast_rows_carry_their_own_steps():
-    table = np.arange(12.0).reshape(3, 4) + 1
+    table = np.array([[100.0, 7e-4, 5.0, 5e-3], [120.0, 7.1e-4, 5.5, 5.1e-3],
+                      [140.0, 7.2e-4, 6.0, 5.2e-3]])   # W m-2, kg m-3, °C, kg m-3
     dims, data = contract.encode(contract.FORECAST, 10, table)
     assert dims == [('step_ahead', 3, 15), ('step,d_rad,d_co2,d_temp,d_hum', 5, 5)]
     assert data[0::5] == [10.0, 11.0, 12.0]
@@ -65,3 +66,24 @@ def test_encode_refuses_what_decode_would_refuse():
         contract.encode(contract.CONTROL, 0, [np.nan, 0, 0])
     with pytest.raises(ContractError, match='expected 3 fields'):
         contract.encode(contract.CONTROL, 0, [0, 0])
+
+
+@pytest.mark.parametrize('topic, values, message', [
+    (contract.MEASUREMENT, [3.5, 500.0, -50.0, 80.0], r'y_temp=-50.0 is outside .* \[-40, 70\]'),
+    (contract.MEASUREMENT, [1e308, 500.0, 15.0, 80.0], r'y_dw=1e\+308 is outside'),
+    (contract.CONTROL, [1e308, 1e308, 1e308], r'u_co2=1e\+308 is outside .* \[-1.2, 12\]'),
+    (contract.WEATHER, [100.0, 7e-4, 99.0, 5e-3], r'd_temp=99.0 is outside .* \[-40, 60\]'),
+    (contract.CONTROLLER_STATUS, [0.02, 1.0, 1.0, 7.0, 0.0], r'fallback=7.0 is outside'),
+])
+def test_implausible_values_are_refused_naming_field_value_and_range(topic, values, message):
+    dims, data = contract.encode(topic, 3, values)   # finite: encode lets it pass
+    with pytest.raises(ContractError, match=message) as error:
+        contract.decode(topic, dims, data)
+    assert topic.name in str(error.value) and 'step 3' in str(error.value)
+
+
+def test_every_field_of_the_contract_has_a_plausible_range():
+    fields = {f for topic in contract.TOPICS for f in topic.fields}
+    assert fields <= set(contract.PLAUSIBLE), fields - set(contract.PLAUSIBLE)
+    for low, high in contract.PLAUSIBLE.values():
+        assert low < high

@@ -77,15 +77,15 @@ def bad(kind):
         m.data = [1.0, 2.0]
     elif kind == 1:  # no layout at all
         m.data = [0.0, 1.0, 2.0, 3.0]
-    else:            # right layout, a non-finite value
+    else:            # right layout: a non-finite value (2), or absurd ones for step 3 (3)
         m.layout.dim = [MultiArrayDimension(label='sample', size=1, stride=4),
                         MultiArrayDimension(label='step,u_co2,u_vent,u_heat', size=4, stride=4)]
-        m.data = [3.0, 0.1, math.nan, 10.0]
+        m.data = [3.0, 0.1, math.nan, 10.0] if kind == 2 else [3.0, 1e308, 1e308, 1e308]
     return m
 sent, t_end = 0, time.monotonic() + float(sys.argv[1])
 while time.monotonic() < t_end:
     for pub in pubs:
-        pub.publish(bad(sent % 3)); sent += 1
+        pub.publish(bad(sent % 4)); sent += 1
     time.sleep(0.01)
 print(sent)
 """
@@ -110,6 +110,7 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
     assert_same_trajectory(bag.trajectory, simulate('rule', 10))
     plant_log, controller_log = graph.log('plant_sim'), graph.log('nmpc_controller')
     assert 'dropped: /greenhouse/control: step 3: u_vent=nan is not finite' in plant_log
+    assert 'dropped: /greenhouse/control: step 3: u_co2=1e+308 is outside' in plant_log
     assert 'dropped: /greenhouse/weather: layout has 0 dimensions' in plant_log
     assert 'messages on /greenhouse/control so far' in plant_log   # floods are summarised
     for topic in ('measurement', 'weather_forecast', 'applied_control'):
