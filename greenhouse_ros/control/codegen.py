@@ -28,9 +28,15 @@ FLAGS = ('-O3', '-march=native', '-fPIC', '-shared')
 0.78-0.92 of the VM's (README); at -O1 (40 s) the step was slower than in the VM."""
 
 
-def cache_root() -> Path:
+def cache_base() -> Path:
+    """Where compiled artefacts live: GREENHOUSE_ROS_CACHE, else ~/.cache/greenhouse_ros
+    (also the l4casadi builds')."""
     return Path(os.environ.get('GREENHOUSE_ROS_CACHE',
-                               Path.home() / '.cache' / 'greenhouse_ros')) / 'codegen'
+                               Path.home() / '.cache' / 'greenhouse_ros'))
+
+
+def cache_root() -> Path:
+    return cache_base() / 'codegen'
 
 
 def compiler() -> str | None:

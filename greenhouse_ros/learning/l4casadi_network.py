@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 from pathlib import Path
 import sys
 from typing import cast
@@ -24,6 +23,7 @@ import casadi as ca
 import torch
 from torch import nn
 
+from greenhouse_ros.control.codegen import cache_base
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.checkpoints import Predictor
 
@@ -35,8 +35,7 @@ fused LSTM fails at run time)."""
 
 
 def cache_root() -> Path:
-    return Path(os.environ.get('GREENHOUSE_ROS_CACHE',
-                               Path.home() / '.cache' / 'greenhouse_ros')) / 'l4casadi'
+    return cache_base() / 'l4casadi'
 
 
 class PhysicalWindowModule(nn.Module):
