@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -122,7 +122,7 @@ def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64
     if table.shape[1] != width or (topic.rows_label == 'sample' and table.shape[0] != 1):
         raise ContractError(f'{topic.name}: {table.shape} values, expected {width} fields '
                             f'{topic.fields}')
-    _check_finite(topic, step, table)
+    _check_values(topic, step, table, plausible=False)
     rows = table.shape[0]
     steps = step + np.arange(rows, dtype=float)[:, None]
     data = np.hstack([steps, table]).ravel().tolist()
@@ -161,27 +161,26 @@ def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
         raise ContractError(f'{topic.name}: row steps {table[:, 0].tolist()} are not '
                             f'consecutive from {int(step)}')
     values = table[:, 1:]
-    _check_finite(topic, int(step), values)
-    _check_plausible(topic, int(step), values)
+    _check_values(topic, int(step), values)
     return Sample(int(step), values[0] if topic.rows_label == 'sample' else values)
 
 
-def _check_plausible(topic: Topic, step: int, table: NDArray[np.float64]) -> None:
-    for col, name in enumerate(topic.fields):
-        low, high = PLAUSIBLE[name]
-        bad = np.flatnonzero((table[:, col] < low) | (table[:, col] > high))
-        if bad.size:
-            row = int(bad[0])
-            where = f'[{row}]' if topic.rows_label != 'sample' else ''
-            raise ContractError(f'{topic.name}: step {step}{where}: {name}='
-                                f'{float(table[row, col])!r} is outside its plausible range '
-                                f'[{low:g}, {high:g}]')
+def _check_values(topic: Topic, step: int, table: NDArray[np.float64], *,
+                  plausible: bool = True) -> None:
+    """Refuse a non-finite value, then (if `plausible`) one outside its field's range."""
+    _refuse_first(topic, step, table, ~np.isfinite(table), lambda col: 'is not finite')
+    if plausible:
+        low = np.array([PLAUSIBLE[name][0] for name in topic.fields])
+        high = np.array([PLAUSIBLE[name][1] for name in topic.fields])
+        _refuse_first(topic, step, table, (table < low) | (table > high),
+                      lambda col: f'is outside its plausible range [{low[col]:g}, {high[col]:g}]')
 
 
-def _check_finite(topic: Topic, step: int, table: NDArray[np.float64]) -> None:
-    bad = np.argwhere(~np.isfinite(table))
-    if bad.size:
-        row, col = (int(v) for v in bad[0])
+def _refuse_first(topic: Topic, step: int, table: NDArray[np.float64], bad: NDArray[np.bool_],
+                  reason: Callable[[int], str]) -> None:
+    hits = np.argwhere(bad)
+    if hits.size:
+        row, col = (int(v) for v in hits[0])
         where = f'[{row}]' if topic.rows_label != 'sample' else ''
-        raise ContractError(f'{topic.name}: step {step}{where}: '
-                            f'{topic.fields[col]}={float(table[row, col])!r} is not finite')
+        raise ContractError(f'{topic.name}: step {step}{where}: {topic.fields[col]}='
+                            f'{float(table[row, col])!r} {reason(col)}')
