@@ -45,6 +45,7 @@ class Profiler:
 
     def __init__(self, controller: Any, mpc: EconomicMPC):
         self.steps: list[dict[str, float]] = []
+        self.line_search_unmet = 0   # the direct RTI's own count (sqpmethod reports none)
         self._current: dict[str, float] = defaultdict(float)
         act, arguments, solver = controller.act, mpc._arguments, mpc._solver
 
@@ -67,6 +68,7 @@ class Profiler:
             t0 = time.perf_counter()
             result = solver(**kwargs)
             self._current['solver call'] += time.perf_counter() - t0
+            self.line_search_unmet += int(solver.stats().get('line_search_unmet', 0))
             for key, value in solver.stats().items():
                 match = re.fullmatch(r't_wall_(.+)', key)
                 if match and isinstance(value, float) and value > 0:
@@ -152,7 +154,8 @@ def main() -> None:
         fallbacks = sum(step['fallback'] for step in profiler.steps)
         label = f'{name}, {method}' if method else name
         print(f'### {label}: {len(rest)} steps after the first (that one: '
-              f'{1e3 * first["step"]:.0f} ms), fallbacks {fallbacks:.0f}, EPI '
+              f'{1e3 * first["step"]:.0f} ms), fallbacks {fallbacks:.0f}, line searches '
+              f'without sufficient decrease {profiler.line_search_unmet}, EPI '
               f'{score(trajectory).epi_hfl_m2:.3f}\n')
         print('| component | median | p95 | share of the median step [%] |')
         print('|---|---:|---:|---:|')

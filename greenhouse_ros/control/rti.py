@@ -75,6 +75,7 @@ class RealTimeIteration:
         ng = lbz.size - self._nx
         lam = np.r_[_vector(lam_x0, self._nx), _vector(lam_g0, ng)]
         status, done, f, sigma = 'Maximum_Iterations_Exceeded', 0, float('nan'), 0.0
+        unmet = 0   # line searches that took their last trial without sufficient decrease
 
         def timed(name: str, function: Any, *args: Any) -> Any:
             t0 = time.perf_counter()
@@ -103,8 +104,9 @@ class RealTimeIteration:
             dlam = np.r_[_vector(qp['lam_x']), _vector(qp['lam_a'])]
             if self._ls_steps:
                 sigma = max(sigma, 1.01 * float(np.max(np.abs(dlam), initial=0.0)))
-                t = timed('linesearch', self._line_search, x, p_dm, f, gf, z, dx, sigma,
-                          lbz, ubz, times, calls)
+                t, decreased = timed('linesearch', self._line_search, x, p_dm, f, gf, z, dx,
+                                     sigma, lbz, ubz, times, calls)
+                unmet += not decreased
                 lam = (1.0 - t) * lam + t * dlam
                 dx = t * dx
             else:
@@ -113,6 +115,7 @@ class RealTimeIteration:
             done += 1
         self._stats = {'return_status': status, 'iter_count': done,
                        'success': status == 'Maximum_Iterations_Exceeded',
+                       'line_search_unmet': unmet,
                        **{f't_wall_{k}': v for k, v in times.items()},
                        **{f'n_call_{k}': v for k, v in calls.items()}}
         return {'x': ca.DM(x), 'lam_x': ca.DM(lam[:self._nx]), 'lam_g': ca.DM(lam[self._nx:]),
@@ -120,8 +123,9 @@ class RealTimeIteration:
 
     def _line_search(self, x: NDArray, p: ca.DM, f: float, gf: NDArray, z: NDArray,
                      dx: NDArray, sigma: float, lbz: NDArray, ubz: NDArray,
-                     times: dict[str, float], calls: dict[str, int]) -> float:
-        """Step fraction t by Armijo backtracking on the l1 merit f + sigma * violation."""
+                     times: dict[str, float], calls: dict[str, int]) -> tuple[float, bool]:
+        """Step fraction t by Armijo backtracking on the l1 merit f + sigma * violation, and
+        whether the merit decreased enough (else the last trial is taken, as sqpmethod does)."""
         violation = _sum_violation(z, lbz, ubz)
         merit, slope = f + sigma * violation, float(dx @ gf) - sigma * violation
         t = 1.0
@@ -134,11 +138,10 @@ class RealTimeIteration:
             merit_c = float(f_c) + sigma * _sum_violation(np.r_[candidate, _vector(g_c)],
                                                           lbz, ubz)
             if np.isfinite(merit_c) and merit_c <= merit + t * ARMIJO_C1 * slope:
-                break
-            if trial == self._ls_steps:   # the last trial is taken, as sqpmethod does
-                break
-            t *= BACKTRACKING
-        return t
+                return t, True
+            if trial < self._ls_steps:
+                t *= BACKTRACKING
+        return t, False
 
 
 def _vector(value: Any, size: int | None = None) -> NDArray[np.float64]:

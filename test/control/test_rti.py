@@ -57,6 +57,7 @@ def test_direct_rti_follows_sqpmethod_step_for_step(name, line_search_steps, wea
     warm_a, warm_b = calls_a[-1], calls_b[-1]
     assert warm_a['n_call_nlp_jac_fg'] == 2 and warm_b['n_call_nlp_jac_fg'] == 1
     assert warm_b['iter_count'] == 1 and warm_b['return_status'] in economic_mpc.RTI_SUCCESS
+    assert 0 <= warm_b['line_search_unmet'] <= 1   # counted, not taken on the solver's word
 
 
 def test_a_failed_qp_is_a_failure_that_says_so(weather, monkeypatch):
