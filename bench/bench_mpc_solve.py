@@ -22,6 +22,8 @@ VARIANTS = {
     'single shooting, exact Hessian': MPCConfig(shooting='single'),
     'multiple shooting, L-BFGS': MPCConfig(hessian='limited-memory'),
     'multiple shooting, no SX expansion': MPCConfig(expand=False),
+    "IPOPT's own warm start (mu_init 1e-3, push 1e-3)": MPCConfig(mu_init=1e-3,
+                                                                  warm_start_push=1e-3),
 }
 
 
