@@ -1,7 +1,9 @@
 """bag_player: publishes a recorded run's topics on the live graph, /clock included.
 
 Messages go out as recorded (CDR bytes), in log-time order, paced at `rate_steps_per_s`
-simulated steps per wall second, after `wait_s` for subscribers to appear.
+simulated steps per wall second, after `wait_s` for subscribers to appear; play() returns only
+once every subscriber has acknowledged them (reliable QoS), so a player that exits right after
+cannot take its last messages with it.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from pathlib import Path
 import time
 
 from mcap.reader import make_reader
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
@@ -19,6 +22,7 @@ from greenhouse_ros.nodes import _qos
 
 _TYPES = {contract.CLOCK_TOPIC: Clock, **{t.name: Float64MultiArray for t in contract.TOPICS}}
 STEP_NS = 900 * 10 ** 9
+ACK_TIMEOUT_S = 10.0
 
 
 class BagPlayer(Node):
@@ -49,4 +53,9 @@ class BagPlayer(Node):
                     time.sleep(delay)
                 pub.publish(message.data)
                 self.published += 1
+        unacked = [name for name, pub in self._outputs.items()
+                   if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))]
+        if unacked:
+            self.get_logger().warning(f'not acknowledged within {ACK_TIMEOUT_S:g} s by every '
+                                      f'subscriber: {", ".join(unacked)}')
         return self.published
