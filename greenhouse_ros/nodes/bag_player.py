@@ -12,7 +12,6 @@ from pathlib import Path
 import time
 
 from mcap.reader import make_reader
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
@@ -22,7 +21,6 @@ from greenhouse_ros.nodes import _qos
 
 _TYPES = {contract.CLOCK_TOPIC: Clock, **{t.name: Float64MultiArray for t in contract.TOPICS}}
 STEP_NS = 900 * 10 ** 9
-ACK_TIMEOUT_S = 10.0
 
 
 class BagPlayer(Node):
@@ -53,9 +51,8 @@ class BagPlayer(Node):
                     time.sleep(delay)
                 pub.publish(message.data)
                 self.published += 1
-        unacked = [name for name, pub in self._outputs.items()
-                   if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))]
+        unacked = _qos.unacknowledged(self._outputs)
         if unacked:
-            self.get_logger().warning(f'not acknowledged within {ACK_TIMEOUT_S:g} s by every '
+            self.get_logger().warning(f'not acknowledged within {_qos.ACK_TIMEOUT_S:g} s by every '
                                       f'subscriber: {", ".join(unacked)}')
         return self.published

@@ -23,10 +23,13 @@ from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_weather, scenario_name
 
-# Who must be listening before step 0: (topic, publishers, subscribers) at least.
-_GRAPH = ((contract.WEATHER.name, 0, 2), (contract.FORECAST.name, 0, 2),
-          (contract.MEASUREMENT.name, 1, 2), (contract.CONTROL.name, 1, 2),
+# Who must be there before step 0: (topic, publishers, subscribers) at least, counting this
+# node's own subscriptions. Plant: weather, control; controller: forecast, measurement;
+# recorder: all; this node: measurement, applied control.
+_GRAPH = ((contract.MEASUREMENT.name, 1, 3), (contract.CONTROL.name, 1, 2),
           (contract.APPLIED_CONTROL.name, 1, 3))
+# Readers our own writers must have matched (DDS matching, not only graph discovery).
+_MATCHED = ((contract.WEATHER.name, 2), (contract.FORECAST.name, 2))
 
 
 class WeatherReplayer(Node):
@@ -74,8 +77,11 @@ class WeatherReplayer(Node):
             self.get_logger().debug(f'step {k}')
 
     def _graph_ready(self) -> bool:
-        return all(self.count_publishers(t) >= pubs and self.count_subscribers(t) >= subs
-                   for t, pubs, subs in _GRAPH)
+        writers = {contract.WEATHER.name: self._weather_pub,
+                   contract.FORECAST.name: self._forecast_pub}
+        return (all(writers[t].get_subscription_count() >= n for t, n in _MATCHED)
+                and all(self.count_publishers(t) >= pubs and self.count_subscribers(t) >= subs
+                        for t, pubs, subs in _GRAPH))
 
     def _on_timer(self) -> None:
         c = self.config
@@ -113,6 +119,12 @@ class WeatherReplayer(Node):
             return   # the controller and the recorder report bad measurements
         if sample.step == self.steps == self._step and not self.finished:
             self.get_logger().info(f'season complete: {self.steps} steps')
+            unacked = _qos.unacknowledged({contract.CLOCK_TOPIC: self._clock_pub,
+                                           contract.WEATHER.name: self._weather_pub,
+                                           contract.FORECAST.name: self._forecast_pub})
+            if unacked:
+                self.get_logger().warn(f'not acknowledged within {_qos.ACK_TIMEOUT_S:g} s by '
+                                       f'every subscriber: {", ".join(unacked)}')
             self.finished = True
 
 

@@ -162,14 +162,14 @@ def test_real_time_mode_keeps_the_last_control_when_the_controller_is_late(graph
 
 
 def test_replay_feeds_a_live_recorder_the_same_run(graph, tmp_path):
-    original = tmp_path / 'original.mcap'
+    original = tmp_path / 'original' / 'run.mcap'
     graph.start('metrics_recorder', f'bag_path:={original}', 'controller:=rule')
     graph.start('plant_sim')
     graph.start('nmpc_controller', 'model:=rule')
     graph.start('weather_replayer', 'days:=0.5')
     assert graph.wait('weather_replayer', timeout=120) == 0
     graph.stop()
-    copy = tmp_path / 'replayed.mcap'
+    copy = tmp_path / 'replayed' / 'run.mcap'
     graph.start('recorder2', f'bag_path:={copy}', executable_name='metrics_recorder')
     replay = subprocess.run([executable('greenhouse-ros'), 'replay', str(original),
                              '--skip-metrics', '--wait-s', '3'], env=graph.env,
@@ -180,6 +180,31 @@ def test_replay_feeds_a_live_recorder_the_same_run(graph, tmp_path):
     a, b = read_bag(original), read_bag(copy)
     assert_same_trajectory(b.trajectory, a.trajectory)
     assert b.counts['/greenhouse/metrics'] > 0   # the live recorder scored the replay
+
+
+def test_nodes_that_join_after_step_0_was_published_still_receive_it(graph, tmp_path):
+    """Start-up order must not lose messages: DDS may match a writer to a reader after graph
+    discovery already showed the reader, so the first messages of a step can be published
+    before a reader is matched. Here every other node starts only after the replayer has
+    published step 0 (without waiting for them, and too patient to publish it again), so the
+    run can only complete if late readers get what was published before they matched."""
+    bag = tmp_path / 'late.mcap'
+    graph.start('weather_replayer', 'days:=0.25', 'wait_for_graph:=false',
+                'step_timeout_s:=3000.0')
+    deadline = time.monotonic() + 60
+    while 'day 0 of' not in graph.log('weather_replayer'):
+        assert time.monotonic() < deadline, graph.log('weather_replayer')
+        time.sleep(0.2)
+    graph.start('metrics_recorder', f'bag_path:={bag}', 'controller:=rule')
+    graph.start('nmpc_controller', 'model:=rule')
+    graph.start('plant_sim')
+    assert graph.wait('weather_replayer', timeout=120) == 0
+    assert 'publishing it again' not in graph.log('weather_replayer')
+    graph.stop()
+    recorded = read_bag(bag)
+    for topic in ('/greenhouse/measurement', '/greenhouse/weather', '/clock'):
+        assert recorded.counts[topic] == 25, (topic, recorded.counts)
+    assert_same_trajectory(recorded.trajectory, simulate('rule', 0.25))
 
 
 @pytest.mark.parametrize('node, param, message', [
