@@ -19,7 +19,7 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
-from greenhouse_ros.bag import contract
+from greenhouse_ros.bag import contract, rosbag2
 from greenhouse_ros.bag.contract import Sample, Topic
 from greenhouse_ros.closed_loop import Trajectory
 from greenhouse_ros.errors import ContractError, GreenhouseError
@@ -132,17 +132,32 @@ def _records(path: Path, allow_truncated: bool) -> Iterator[Any]:
 _TRUNCATED = object()
 
 
+def bag_file(path: Path) -> Path:
+    """The MCAP file of `path`: the file itself, or the one file a rosbag2 bag folder's
+    metadata.yaml lists (a bag split into several files is refused: runs are one file)."""
+    if path.is_dir():
+        files = rosbag2.described_files(path)
+        if not files:
+            raise FileNotFoundError(f'bag not found: {path} is a folder without '
+                                    f'{rosbag2.METADATA_FILE}')
+        if len(files) > 1:
+            raise BagFormatError(f'{path}: a rosbag2 bag of {len(files)} files '
+                                 f'({", ".join(files)}); give one MCAP file')
+        path = path / files[0]
+    if not path.is_file():
+        raise FileNotFoundError(f'bag not found: {path}')
+    return path
+
+
 def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
-    """Read and assemble a bag of this contract.
+    """Read and assemble a bag of this contract: an MCAP file or a rosbag2 folder of one.
 
     Raises:
         FileNotFoundError: no such file.
         BagFormatError: not MCAP, not the ROS 2 profile of this contract, or cut short
             (unless allow_truncated, which keeps every complete record).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f'bag not found: {path}')
+    path = bag_file(Path(path))
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     decoders: dict[int, Any] = {}

@@ -3,11 +3,14 @@
 The text is the type's own .msg file followed by each message type it uses, every section
 headed by a line of 80 '=' and 'MSG: <package>/msg/<Type>'. It is read from the installed
 .msg files (AMENT_PREFIX_PATH or this interpreter's prefix); without a ROS install the
-definitions below, which are those files without their comments, are used.
+definitions below, which are those files without their comments, are used. The type's hash
+(REP 2011's RIHS01, which rosbag2 stores per topic) comes from the installed .json type
+description beside the .msg file, or the table below.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 import re
@@ -25,18 +28,41 @@ _BUILTIN = {
 }
 
 
+_BUILTIN_HASH = {
+    'std_msgs/msg/Float64MultiArray':
+        'RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f',
+    'rosgraph_msgs/msg/Clock':
+        'RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564',
+}
+
+
 def _share_dirs() -> list[Path]:
     prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     return [Path(p) / 'share' for p in [*prefixes, sys.prefix]]
 
 
-def _own_text(type_name: str) -> str:
+def _installed(type_name: str, suffix: str) -> Path | None:
     package, _, name = type_name.split('/')
     for share in _share_dirs():
-        path = share / package / 'msg' / f'{name}.msg'
+        path = share / package / 'msg' / f'{name}{suffix}'
         if path.is_file():
-            return path.read_text()
-    return _BUILTIN[type_name]
+            return path
+    return None
+
+
+def _own_text(type_name: str) -> str:
+    path = _installed(type_name, '.msg')
+    return path.read_text() if path else _BUILTIN[type_name]
+
+
+def type_hash(type_name: str) -> str:
+    """The type's RIHS01 hash, e.g. 'RIHS01_1025dd...' for std_msgs/msg/Float64MultiArray."""
+    path = _installed(type_name, '.json')
+    if path:
+        for entry in json.loads(path.read_text())['type_hashes']:
+            if entry['type_name'] == type_name:
+                return str(entry['hash_string'])
+    return _BUILTIN_HASH[type_name]
 
 
 def _dependencies(type_name: str, text: str) -> list[str]:

@@ -2,19 +2,21 @@
 
 Messages arrive as CDR bytes (from rclpy's serialiser or a raw subscription), so this module
 needs only the mcap package. Log time is simulated time. Chunks are written as they fill, so a
-file cut short keeps every complete chunk; `close()` writes the summary and footer.
+file cut short keeps every complete chunk; `close()` writes rosbag2's metadata (bag.rosbag2:
+the 'rosbag2' record in the file and metadata.yaml beside it), the summary and the footer.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from mcap.writer import CompressionType, Writer
 
 from greenhouse_ros import __version__
-from greenhouse_ros.bag.schema import message_definition
+from greenhouse_ros.bag import rosbag2
+from greenhouse_ros.bag.schema import message_definition, type_hash
 
 
 @dataclass(frozen=True)
@@ -25,6 +27,14 @@ class OfferedQos:
     reliability: str = 'reliable'
     durability: str = 'volatile'
     history: str = 'keep_last'
+
+    def profile(self) -> dict[str, Any]:
+        """The profile as rosbag2's metadata.yaml lists it (the mapping yaml() writes)."""
+        unset = {'sec': 0, 'nsec': 0}
+        return {'history': self.history, 'depth': self.depth, 'reliability': self.reliability,
+                'durability': self.durability, 'deadline': unset, 'lifespan': unset,
+                'liveliness': 'automatic', 'liveliness_lease_duration': unset,
+                'avoid_ros_namespace_conventions': False}
 
     def yaml(self) -> str:
         """rosbag2's YAML (version 9: policies as strings; unset durations as 0)."""
@@ -42,9 +52,19 @@ class BagWriter:
     """Writes one MCAP file; register each topic once, then write CDR messages."""
 
     def __init__(self, path: str | Path, *, metadata: dict[str, str] | None = None,
-                 chunk_size: int = 256 * 1024):
+                 chunk_size: int = 256 * 1024, describe_folder: bool = True):
+        """describe_folder: write metadata.yaml beside the file on close, so its folder is a
+        rosbag2 bag (refused if that folder's metadata.yaml describes another file)."""
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.describe_folder = describe_folder
+        if describe_folder:
+            rosbag2.check_folder_free(self.path)
+        self._custom = {k: str(v) for k, v in (metadata or {}).items()}
+        self._topics: dict[str, tuple[str, OfferedQos]] = {}
+        self._counts: dict[str, int] = {}
+        self._first_ns: int | None = None
+        self._last_ns = 0
         self._stream: BinaryIO = self.path.open('wb')
         self._writer = Writer(self._stream, chunk_size=chunk_size,
                               compression=CompressionType.ZSTD)
@@ -66,7 +86,10 @@ class BagWriter:
                 data=message_definition(type_name).encode())
         self._channels[topic] = self._writer.register_channel(
             topic=topic, message_encoding='cdr', schema_id=self._schemas[type_name],
-            metadata={'offered_qos_profiles': qos.yaml()})
+            metadata={'offered_qos_profiles': qos.yaml(),
+                      'topic_type_hash': type_hash(type_name)})
+        self._topics[topic] = (type_name, qos)
+        self._counts[topic] = 0
 
     def write(self, topic: str, cdr: bytes, log_time_ns: int, publish_time_ns: int | None = None
               ) -> None:
@@ -76,6 +99,10 @@ class BagWriter:
                                  sequence=self._sequence)
         self._sequence += 1
         self.messages += 1
+        self._counts[topic] += 1
+        if self._first_ns is None or log_time_ns < self._first_ns:
+            self._first_ns = log_time_ns
+        self._last_ns = max(self._last_ns, log_time_ns)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
@@ -85,5 +112,20 @@ class BagWriter:
         if self._closed:
             return
         self._closed = True
+        metadata = self.rosbag2_metadata()
+        self._writer.add_metadata(rosbag2.MCAP_RECORD,
+                                  {'serialized_metadata': rosbag2.serialize(metadata)})
         self._writer.finish()
         self._stream.close()
+        if self.describe_folder:
+            rosbag2.write_metadata_file(self.path, metadata)
+
+    def rosbag2_metadata(self) -> dict[str, Any]:
+        """What rosbag2 would record for this file so far (bag.rosbag2.bag_metadata)."""
+        topics = [rosbag2.TopicInfo(name, type_name, [qos.profile()], type_hash(type_name),
+                                    self._counts[name])
+                  for name, (type_name, qos) in self._topics.items()]
+        first = self._first_ns or 0
+        return rosbag2.bag_metadata(self.path.name, topics, start_ns=first,
+                                    end_ns=max(first, self._last_ns),
+                                    custom_data=self._custom)

@@ -11,7 +11,8 @@ from greenhouse_ros.bag import contract, read_bag
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('bag', type=Path, metavar='BAG', help='MCAP file of a run')
+    parser.add_argument('bag', type=Path, metavar='BAG',
+                        help='MCAP file of a run, or its rosbag2 folder')
     parser.add_argument('--rate', type=float, default=200.0,
                         help='simulated steps (900 s) per wall second (default 200)')
     parser.add_argument('--wait-s', type=float, default=2.0,
@@ -23,7 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    read_bag(args.bag)   # a clear error for a foreign or cut-off file, before any publishing
+    # A clear error for a foreign or cut-off file, before any publishing.
+    path = read_bag(args.bag).path
     if args.rate <= 0:
         raise ValueError(f'rate={args.rate!r}: must be > 0')
     if args.domain_id is not None:
@@ -31,7 +33,7 @@ def main(args: argparse.Namespace) -> int:
     from greenhouse_ros.nodes._spin import run_with_node
     from greenhouse_ros.nodes.bag_player import BagPlayer
     skip = (contract.METRICS.name,) if args.skip_metrics else ()
-    count = run_with_node(lambda: BagPlayer(args.bag, rate_steps_per_s=args.rate,
+    count = run_with_node(lambda: BagPlayer(path, rate_steps_per_s=args.rate,
                                             wait_s=args.wait_s, skip_topics=skip),
                           lambda node: node.play())
     print(f'replayed {count} messages from {args.bag}', file=sys.stderr)

@@ -13,7 +13,8 @@ from greenhouse_ros.scores import markdown_table, score, write_figures
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='MCAP files of runs')
+    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG',
+                        help='MCAP files of runs, or their rosbag2 folders')
     parser.add_argument('--json', type=Path, default=None,
                         help='write the scores of every bag to this JSON file (a list)')
     parser.add_argument('--plot', type=Path, default=None,

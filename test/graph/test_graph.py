@@ -1,5 +1,6 @@
 """The graph end to end: separate processes over DDS, bags, equality with the in-process loop."""
 
+from collections import Counter
 from datetime import datetime
 import json
 import signal
@@ -9,6 +10,7 @@ import time
 from graph_helpers import executable
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 
 from greenhouse_ros.bag import read_bag
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
@@ -54,6 +56,10 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
                   '/greenhouse/weather_forecast', '/greenhouse/controller_status'):
         assert bag.counts[topic] == steps, (topic, bag.counts)
     assert_same_trajectory(bag.trajectory, simulate('mpc', days, horizon=12))
+    with AnyReader([out]) as reader:   # the run's folder is a rosbag2 bag for ROS tools too
+        decoded = Counter(c.topic for c, _, raw in reader.messages()
+                          if reader.deserialize(raw, c.msgtype) is not None)
+    assert decoded == bag.counts
     scores = json.loads((out / 'scores.json').read_text())
     assert scores['steps'] == steps and scores['controller'] == 'mpc12'
     csv = Trajectory.read_csv(out / 'trajectory.csv')
