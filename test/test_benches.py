@@ -42,3 +42,16 @@ def test_profile_bench_runs_and_prints_one_table_per_controller():
     assert result.returncode == 0, result.stderr
     assert '### mpc6: 4 steps after the first' in result.stdout and 'fallbacks 0' in result.stdout
     assert '| **step** |' in result.stdout and '| nlp_hess_l |' in result.stdout
+
+
+@pytest.mark.ros
+def test_soak_bench_samples_every_node_and_compares_the_loops():
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '3',
+                             '--controller', 'rule'], capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr
+    rows = [line for line in result.stdout.splitlines() if line.startswith('| ')][1:]
+    assert [row.split(' | ')[0].strip('| ') for row in rows] == [
+        'weather_replayer', 'plant_sim', 'nmpc_controller', 'metrics_recorder']
+    assert 'not sampled' not in result.stdout
+    assert 'trajectories agree' in result.stdout and 'ratio graph / in-process' in result.stdout

@@ -5,6 +5,7 @@ from pathlib import Path
 import re
 
 from greenhouse_ros.bag import contract
+from greenhouse_ros.diagnostics import HARDWARE_ID
 
 LAYOUT = Path(__file__).resolve().parents[1] / 'config' / 'foxglove' / 'greenhouse_run.json'
 TOPICS = {t.name: t for t in vars(contract).values() if isinstance(t, contract.Topic)}
@@ -36,3 +37,11 @@ def test_every_plotted_path_is_a_contract_field_with_its_own_name():
     raw = [panel['topicPath'] for key, panel in layout['configById'].items()
            if key.startswith('RawMessages!')]
     assert raw and all(topic in TOPICS for topic in raw)
+
+
+def test_the_diagnostics_panel_shows_the_nodes_health_topic():
+    layout = json.loads(LAYOUT.read_text())
+    panels = [panel for key, panel in layout['configById'].items()
+              if key.startswith('DiagnosticSummary!')]
+    assert [p['topicToRender'] for p in panels] == [contract.DIAGNOSTICS_TOPIC]
+    assert panels[0]['hardwareIdFilter'] == HARDWARE_ID

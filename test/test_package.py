@@ -19,6 +19,7 @@ ROSDEP_KEYS = {   # pip name -> rosdep key (rosdistro rosdep/python.yaml, base.y
     'ros-jazzy-rclpy': 'rclpy',
     'ros-jazzy-std-msgs': 'std_msgs',
     'ros-jazzy-rosgraph-msgs': 'rosgraph_msgs',
+    'ros-jazzy-diagnostic-msgs': 'diagnostic_msgs',
 }
 
 

@@ -29,6 +29,10 @@ from greenhouse_ros.weather.weather import VALID_RANGE
 CLOCK_TOPIC = '/clock'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+"""Each node's health per step (greenhouse_ros.diagnostics): one DiagnosticStatus named
+'<node>: <task>', the header stamped with the step's simulated time."""
 
 STATUS_FIELDS = ('solve_time_s', 'iterations', 'ok', 'fallback', 'out_of_training_range')
 """Controller status: solve time [s], solver iterations, 1 if the controller's own decision,

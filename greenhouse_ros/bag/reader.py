@@ -22,6 +22,7 @@ import numpy as np
 from greenhouse_ros.bag import contract, rosbag2
 from greenhouse_ros.bag.contract import Sample, Topic
 from greenhouse_ros.closed_loop import Trajectory
+from greenhouse_ros.diagnostics import Level, NodeHealth
 from greenhouse_ros.errors import ContractError, GreenhouseError
 
 
@@ -58,13 +59,36 @@ class TrajectoryAssembler:
         self.add(topic, sample)
         return sample
 
+    def complete(self, m: int) -> bool:
+        """Row m is complete: its measurement and weather, the control applied over [m-1, m)
+        and, in a bag that records the state at all, its state (a run stopped by SIGINT can
+        end between a step's messages)."""
+        states = self.samples.get(contract.STATE.name)
+        return (m in self.samples.get(contract.MEASUREMENT.name, {})
+                and m in self.samples.get(contract.WEATHER.name, {})
+                and (m == 0 or m - 1 in self.samples.get(contract.APPLIED_CONTROL.name, {}))
+                and (not states or m in states))
+
+    def row(self, m: int) -> tuple[Any, Any, Any] | None:
+        """Row m as (d(m), y(m), u(m-1) or None for m = 0); None while it is incomplete."""
+        if not self.complete(m):
+            return None
+        u = self.samples[contract.APPLIED_CONTROL.name][m - 1] if m > 0 else None
+        return (self.samples[contract.WEATHER.name][m].values,
+                self.samples[contract.MEASUREMENT.name][m].values,
+                u.values if u is not None else None)
+
+    def forget_before(self, step: int) -> None:
+        """Drop every sample of a step before `step` (a consumer that needs only the rows
+        still to come keeps its memory flat over a season)."""
+        for topic, per_step in self.samples.items():
+            if per_step and min(per_step) < step:
+                self.samples[topic] = {k: v for k, v in per_step.items() if k >= step}
+
     def last_complete_step(self) -> int:
-        """The largest M such that measurements 0..M and weather 0..M exist, and inputs 0..M-1."""
-        measured = self.samples.get(contract.MEASUREMENT.name, {})
-        weather = self.samples.get(contract.WEATHER.name, {})
-        applied = self.samples.get(contract.APPLIED_CONTROL.name, {})
+        """The largest M such that rows 0..M are complete (complete())."""
         m = -1
-        while m + 1 in measured and m + 1 in weather and (m < 0 or m in applied):
+        while self.complete(m + 1):
             m += 1
         return m
 
@@ -109,6 +133,18 @@ class Bag:
     metadata: dict[str, str]
     counts: dict[str, int]
     truncated: bool
+    health: dict[str, NodeHealth] = field(default_factory=dict)
+    """Per node, what its /diagnostics said (the first status of a name and step counts)."""
+
+    def health_line(self) -> str:
+        """'nmpc_controller WARN (12 of 96 steps WARN, first: ...), plant_sim OK' or ''."""
+        parts = []
+        for node, h in sorted(self.health.items()):
+            total = sum(h.counts.values())
+            worse = (f' ({h.counts[h.worst.name]} of {total} steps {h.worst.name}, first: '
+                     f'{h.first_worst})' if h.worst > Level.OK else '')
+            parts.append(f'{node} {h.worst.name}{worse}')
+        return ', '.join(parts)
 
 
 def _records(path: Path, allow_truncated: bool) -> Iterator[Any]:
@@ -165,6 +201,8 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
     counts: dict[str, int] = {}
     assembler = TrajectoryAssembler()
     factory = DecoderFactory()
+    health: dict[str, NodeHealth] = {}
+    seen_statuses: set[tuple[str, int]] = set()
     truncated = False
     for record in _records(path, allow_truncated):
         if record is _TRUNCATED:
@@ -180,15 +218,18 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
             if channel is None:
                 raise BagFormatError(f'{path}: message on unknown channel {record.channel_id}')
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            if channel.topic not in contract.BY_NAME:
+            expected = (contract.DIAGNOSTIC_ARRAY if channel.topic == contract.DIAGNOSTICS_TOPIC
+                        else contract.FLOAT64_MULTI_ARRAY if channel.topic in contract.BY_NAME
+                        else None)
+            if expected is None:
                 continue
             decoder = decoders.get(channel.id)
             if decoder is None:
                 schema = schemas.get(channel.schema_id)
-                if schema is None or schema.name != contract.FLOAT64_MULTI_ARRAY:
+                if schema is None or schema.name != expected:
                     raise BagFormatError(f'{path}: {channel.topic} has schema '
                                          f'{getattr(schema, "name", None)!r}, expected '
-                                         f'{contract.FLOAT64_MULTI_ARRAY}')
+                                         f'{expected}')
                 decoder = decoders[channel.id] = factory.decoder_for(
                     channel.message_encoding, schema)
                 if decoder is None:
@@ -198,6 +239,9 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
                 msg = decoder(record.data)
             except Exception:   # a broken CDR payload is a rejected message, not a crash
                 assembler.rejected += 1
+                continue
+            if expected == contract.DIAGNOSTIC_ARRAY:
+                assembler.rejected += _add_health(health, seen_statuses, msg, record.log_time)
                 continue
             dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
             assembler.add_message(channel.topic, dims, msg.data, msg.layout.data_offset)
@@ -212,4 +256,26 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
             step_s=float(metadata.get('step_s', 900.0)))
     except ContractError as error:
         raise BagFormatError(f'{path}: {error}') from None
-    return Bag(path, trajectory, metadata, counts, truncated)
+    return Bag(path, trajectory, metadata, counts, truncated, health)
+
+
+def _add_health(health: dict[str, NodeHealth], seen: set[tuple[str, int]], msg: Any,
+                log_time_ns: int) -> int:
+    """Count a DiagnosticArray's statuses per node; a status said again for the same step
+    (a node answering a repeated step) counts once, as the first message of a step does.
+    Returns how many statuses were rejected (a level that is none of diagnostic_msgs')."""
+    rejected = 0
+    for status in msg.status:
+        key = (str(status.name), log_time_ns)
+        if key in seen:
+            continue
+        seen.add(key)
+        raw = status.level
+        try:
+            level = Level(raw[0] if isinstance(raw, (bytes, bytearray)) else int(raw))
+        except ValueError:
+            rejected += 1
+            continue
+        node = str(status.name).split(':', 1)[0]
+        health.setdefault(node, NodeHealth()).add(level, str(status.message))
+    return rejected

@@ -25,6 +25,12 @@ _BUILTIN = {
     'std_msgs/msg/MultiArrayDimension': 'string label\nuint32 size\nuint32 stride\n',
     'rosgraph_msgs/msg/Clock': 'builtin_interfaces/Time clock\n',
     'builtin_interfaces/msg/Time': 'int32 sec\nuint32 nanosec\n',
+    'diagnostic_msgs/msg/DiagnosticArray': 'std_msgs/Header header\nDiagnosticStatus[] status\n',
+    'diagnostic_msgs/msg/DiagnosticStatus': (
+        'byte OK=0\nbyte WARN=1\nbyte ERROR=2\nbyte STALE=3\nbyte level\nstring name\n'
+        'string message\nstring hardware_id\nKeyValue[] values\n'),
+    'diagnostic_msgs/msg/KeyValue': 'string key\nstring value\n',
+    'std_msgs/msg/Header': 'builtin_interfaces/Time stamp\nstring frame_id\n',
 }
 
 
@@ -33,6 +39,8 @@ _BUILTIN_HASH = {
         'RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f',
     'rosgraph_msgs/msg/Clock':
         'RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564',
+    'diagnostic_msgs/msg/DiagnosticArray':
+        'RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e',
 }
 
 

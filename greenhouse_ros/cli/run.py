@@ -196,6 +196,7 @@ def main(args: argparse.Namespace) -> int:
     if not args.no_figures:
         write_figures(trajectory, out)
     print(markdown_table([scores]))
+    print(f'health (/diagnostics): {bag.health_line() or "none recorded"}', file=sys.stderr)
     print(f'{trajectory.steps} steps through the graph in {wall_s:.1f} s; wrote {out}/',
           file=sys.stderr)
     return 0

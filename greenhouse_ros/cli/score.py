@@ -35,10 +35,12 @@ def main(args: argparse.Namespace) -> int:
         rejected = bag.trajectory.meta.get('rejected_messages', 0)
         records.append({'bag': str(path), **{k: (None if isinstance(v, float) and math.isnan(v)
                                                  else v) for k, v in scores.as_dict().items()},
-                        'rejected_messages': rejected, 'truncated': bag.truncated})
+                        'rejected_messages': rejected, 'truncated': bag.truncated,
+                        'diagnostics': {node: h.as_dict() for node, h in bag.health.items()}})
         note = ' (truncated)' if bag.truncated else ''
-        print(f'{path}: {bag.trajectory.steps} steps{note}, {rejected} rejected messages',
-              file=sys.stderr)
+        health = f'; health: {bag.health_line()}' if bag.health else ''
+        print(f'{path}: {bag.trajectory.steps} steps{note}, {rejected} rejected messages'
+              f'{health}', file=sys.stderr)
         if args.plot is not None:
             name = path.stem if path.stem not in folders else f'{path.parent.name}-{path.stem}'
             folders.add(name)

@@ -1,15 +1,20 @@
-"""Float64MultiArray <-> contract samples; the only place that builds or reads those messages."""
+"""Float64MultiArray <-> contract samples, and diagnostics as DiagnosticArray: the only place
+that builds or reads those messages."""
 
 from __future__ import annotations
 
+import re
 from typing import Any, Sequence
 
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from numpy.typing import NDArray
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from greenhouse_ros.bag import contract
 from greenhouse_ros.bag.contract import Sample, Topic
+from greenhouse_ros.diagnostics import Diagnostic, HARDWARE_ID
 
 
 def to_msg(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64]
@@ -29,15 +34,32 @@ def from_msg(topic: Topic, msg: Float64MultiArray) -> Sample:
     return contract.decode(topic, dims, msg.data, msg.layout.data_offset)
 
 
+def to_diagnostic_array(step: int, diagnostics: Sequence[Diagnostic], *, step_s: float = 900.0
+                        ) -> DiagnosticArray:
+    """The statuses of one step, stamped with its simulated time (as /clock says it)."""
+    msg = DiagnosticArray()
+    msg.header.stamp = Time(sec=int(step * step_s), nanosec=0)
+    msg.status = [DiagnosticStatus(level=bytes([int(d.level)]), name=d.name, message=d.message,
+                                   hardware_id=HARDWARE_ID,
+                                   values=[KeyValue(key=k, value=v) for k, v in d.values])
+                  for d in diagnostics]
+    return msg
+
+
 class Rejections:
-    """Counts dropped messages per topic and logs them: every one of the first few, then at
-    powers of ten, so a flood cannot drown the log but each kind of fault is named."""
+    """Counts dropped messages per topic and logs them: every one of the first few, the first
+    of each kind (the error with its numbers left out, so 'step 3: u_vent=nan' and 'step 9:
+    u_vent=nan' are one kind), then at powers of ten, so a flood cannot drown the log but each
+    kind of fault is named, whatever order the messages come in."""
 
     FIRST = 5
+    KINDS = 100
+    """At most this many kinds are told apart (labels are free text a sender chooses)."""
 
     def __init__(self, logger: Any):
         self.logger = logger
         self.counts: dict[str, int] = {}
+        self._kinds: set[tuple[str, str]] = set()
 
     @property
     def total(self) -> int:
@@ -45,7 +67,14 @@ class Rejections:
 
     def report(self, topic: str, error: Exception) -> None:
         n = self.counts[topic] = self.counts.get(topic, 0) + 1
-        if n <= self.FIRST:
+        kind = (topic, _NUMBER.sub('#', str(error)))
+        new_kind = kind not in self._kinds and len(self._kinds) < self.KINDS
+        if new_kind:
+            self._kinds.add(kind)
+        if n <= self.FIRST or new_kind:
             self.logger.error(f'dropped: {error}')
         elif n & (n - 1) == 0 or str(n).rstrip('0') == '1':
             self.logger.error(f'dropped {n} messages on {topic} so far; latest: {error}')
+
+
+_NUMBER = re.compile(r'[-+]?\d+(\.\d*)?([eE][-+]?\d+)?')

@@ -30,7 +30,7 @@ class BagPlayer(Node):
         super().__init__('bag_player')
         self.path, self.rate, self.wait_s = path, rate_steps_per_s, wait_s
         self.skip = set(skip_topics)
-        self._outputs = {name: self.create_publisher(kind, name, _qos.STREAM)
+        self._outputs = {name: self.create_publisher(kind, name, _qos.PUBLISH)
                          for name, kind in _TYPES.items() if name not in self.skip}
         self.published = 0
 

@@ -1,7 +1,8 @@
 """metrics_recorder: records every topic of the run to one MCAP file and publishes running scores.
 
 Messages are stored as received (CDR bytes) with simulated time as log time: the step a
-message carries times 900 s (the /clock value for /clock). SIGINT or SIGTERM finalise the file.
+message carries times 900 s (the /clock value for /clock, the header stamp for /diagnostics,
+which are stored as they come). SIGINT or SIGTERM finalise the file.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from pathlib import Path
 import sys
 from typing import Any, Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
@@ -25,7 +28,7 @@ from greenhouse_ros.nodes import _qos
 from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
-from greenhouse_ros.scores import score
+from greenhouse_ros.scores.metrics import RunningScores
 
 _RECORDED = tuple(t for t in contract.TOPICS if t is not contract.METRICS)
 
@@ -38,22 +41,36 @@ class MetricsRecorder(Node):
         path = Path(c.bag_path or f'bags/run-{datetime.now():%Y%m%d-%H%M%S}.mcap')
         self.assembler = TrajectoryAssembler()
         self.rejections = Rejections(self.get_logger())
-        self._last_scored = -1
+        self.running = RunningScores()
         self.writer = BagWriter(path, chunk_size=c.chunk_size_kib * 1024, metadata={
             'scenario': c.scenario, 'controller': c.controller, 'start': c.start,
             'step_s': '900.0', 'package_version': __version__,
             'recorded_at': datetime.now().isoformat(timespec='seconds')})
-        self.writer.add_topic(contract.CLOCK_TOPIC, contract.CLOCK_TYPE, _qos.OFFERED)
-        self.create_subscription(Clock, contract.CLOCK_TOPIC, self._on_clock, _qos.STREAM,
-                                 raw=True)
-        for topic in (*_RECORDED, contract.METRICS):
-            self.writer.add_topic(topic.name, contract.FLOAT64_MULTI_ARRAY, _qos.OFFERED)
+        self._record(Clock, contract.CLOCK_TOPIC, contract.CLOCK_TYPE, self._on_clock)
+        self._record(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTIC_ARRAY,
+                     self._on_diagnostics)
         for topic in _RECORDED:
-            self.create_subscription(Float64MultiArray, topic.name, self._callback(topic),
-                                     _qos.STREAM, raw=True)
+            self._record(Float64MultiArray, topic.name, contract.FLOAT64_MULTI_ARRAY,
+                         self._callback(topic))
+        self.writer.add_topic(contract.METRICS.name, contract.FLOAT64_MULTI_ARRAY, _qos.OFFERED)
         self._metrics_pub = self.create_publisher(Float64MultiArray, contract.METRICS.name,
-                                                  _qos.STREAM)
+                                                  _qos.PUBLISH)
         self.get_logger().info(f'recording to {path}')
+
+    def _record(self, kind: Any, topic: str, type_name: str,
+                callback: Callable[[bytes], None]) -> None:
+        """Subscribe (raw CDR, transient local) and register the topic in the bag; a writer
+        whose QoS this reader refuses (volatile) is reported, not silently left out."""
+        self.writer.add_topic(topic, type_name, _qos.OFFERED)
+
+        def refused(status: Any) -> None:
+            self.get_logger().error(
+                f'{topic}: a publisher offers a QoS this recorder cannot match (policy '
+                f'{status.last_policy_kind}, {status.total_count} so far): its messages are '
+                'not recorded; publish with durability transient_local (README, "QoS")')
+        self.create_subscription(kind, topic, callback, _qos.RECORD, raw=True,
+                                 event_callbacks=SubscriptionEventCallbacks(
+                                     incompatible_qos=refused))
 
     def _callback(self, topic: Topic) -> Callable[[bytes], None]:
         return lambda data: self._on_message(topic, data)
@@ -61,6 +78,10 @@ class MetricsRecorder(Node):
     def _on_clock(self, data: bytes) -> None:
         clock = deserialize_message(data, Clock).clock
         self.writer.write(contract.CLOCK_TOPIC, data, clock.sec * 10 ** 9 + clock.nanosec)
+
+    def _on_diagnostics(self, data: bytes) -> None:
+        stamp = deserialize_message(data, DiagnosticArray).header.stamp
+        self.writer.write(contract.DIAGNOSTICS_TOPIC, data, stamp.sec * 10 ** 9 + stamp.nanosec)
 
     def _on_message(self, topic: Topic, data: bytes) -> None:
         msg = deserialize_message(data, Float64MultiArray)
@@ -74,18 +95,19 @@ class MetricsRecorder(Node):
             self.assembler.add(topic, sample)
             step = sample.step
         self.writer.write(topic.name, data, int(step * 900 * 10 ** 9))
-        if topic is contract.MEASUREMENT and step > self._last_scored \
-                and step % self.config.metrics_period_steps == 0:
-            self._publish_metrics(step)
+        # Each row is scored once, when it completes: constant work per step, so a season of
+        # 35,040 steps costs per step what its first day does.
+        while (row := self.assembler.row(self.running.rows)) is not None:
+            self.running.add(*row)
+            if (self.running.rows - 1) % self.config.metrics_period_steps == 0:
+                self._publish_metrics(self.running.rows - 1)
+            # Only the next row's inputs are needed: the bag has the rest (memory stays flat).
+            self.assembler.forget_before(self.running.rows - 1)
 
     def _publish_metrics(self, step: int) -> None:
-        if self.assembler.last_complete_step() < step:
-            return
-        self._last_scored = step
-        s = score(self.assembler.trajectory())
-        values = [s.temp_violation_pct, s.hum_violation_pct, s.epi_hfl_m2, s.dry_matter_g_m2,
-                  s.heating_kwh_m2, s.co2_kg_m2, float(self.assembler.rejected)]
-        msg = to_msg(contract.METRICS, step, values)
+        metrics = self.running.metrics()
+        values = [metrics[name] for name in contract.METRIC_FIELDS[:-1]]
+        msg = to_msg(contract.METRICS, step, [*values, float(self.assembler.rejected)])
         self._metrics_pub.publish(msg)
         self.writer.write(contract.METRICS.name, serialize_message(msg), int(step * 900e9))
 

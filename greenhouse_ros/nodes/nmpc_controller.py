@@ -1,15 +1,16 @@
 """nmpc_controller: the economic MPC behind /greenhouse/control.
 
 For step k it waits for y(k), the forecast of step k and the control applied over step k-1
-(its rate limits are taken against what the plant really applied), then publishes u(k) and how
-it was decided. A message it cannot use is logged and dropped; until valid inputs arrive it
-holds its last output.
+(its rate limits are taken against what the plant really applied), then publishes u(k), how
+it was decided, and its health on /diagnostics (greenhouse_ros.diagnostics). A message it
+cannot use is logged and dropped; until valid inputs arrive it holds its last output.
 """
 
 from __future__ import annotations
 
 from typing import Any, Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
@@ -17,10 +18,11 @@ from std_msgs.msg import Float64MultiArray
 from greenhouse_ros.bag import contract
 from greenhouse_ros.bag.contract import Topic
 from greenhouse_ros.control import Measurement
+from greenhouse_ros.diagnostics import controller_diagnostic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import CONTROLLER_OF_MODEL, NMPCControllerConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
+from greenhouse_ros.nodes._messages import from_msg, Rejections, to_diagnostic_array, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_controller, NEURAL
@@ -37,19 +39,26 @@ class NMPCController(Node):
                                           max_wall_time_s=c.max_wall_time_s,
                                           backend=c.backend, checkpoint=c.checkpoint)
         self._inbox: dict[str, dict[int, np.ndarray]] = {t.name: {} for t in _INPUTS}
-        self._decided: dict[int, tuple[Float64MultiArray, Float64MultiArray]] = {}
+        # The answer of the latest step: control, status and diagnostics messages.
+        self._decided: dict[int, tuple[Any, ...]] = {}
         self.rejections = Rejections(self.get_logger())
         self._last_warning = ''
         self._control_pub = self.create_publisher(Float64MultiArray, contract.CONTROL.name,
-                                                  _qos.STREAM)
+                                                  _qos.PUBLISH)
         self._status_pub = self.create_publisher(
-            Float64MultiArray, contract.CONTROLLER_STATUS.name, _qos.STREAM)
+            Float64MultiArray, contract.CONTROLLER_STATUS.name, _qos.PUBLISH)
+        self._diagnostics_pub = self.create_publisher(
+            DiagnosticArray, contract.DIAGNOSTICS_TOPIC, _qos.PUBLISH)
+        self._rejected_before = 0   # rejections counted up to the previous decision
         for topic in _INPUTS:
             self.create_subscription(Float64MultiArray, topic.name, self._callback(topic),
-                                     _qos.STREAM)
+                                     _qos.SUBSCRIBE)
         backend = f', backend {c.backend}' if c.model in NEURAL else ''
         self.get_logger().info(f'{self.controller.name}: model {c.model}, horizon {c.horizon}'
                                f'{backend}')
+
+    def _answer_publishers(self) -> tuple[Any, ...]:
+        return self._control_pub, self._status_pub, self._diagnostics_pub
 
     def _callback(self, topic: Topic) -> Callable[[Float64MultiArray], None]:
         return lambda msg: self._on_input(topic, msg)
@@ -63,7 +72,7 @@ class NMPCController(Node):
         k = sample.step + 1 if topic is contract.APPLIED_CONTROL else sample.step
         if k in self._decided:      # asked again (a lost message): answer the same
             if topic is contract.MEASUREMENT:
-                for out, pub in zip(self._decided[k], (self._control_pub, self._status_pub)):
+                for out, pub in zip(self._decided[k], self._answer_publishers()):
                     pub.publish(out)
             return
         self._inbox[topic.name].setdefault(sample.step, sample.values)
@@ -78,12 +87,17 @@ class NMPCController(Node):
             return
         u, status = self.controller.act(Measurement(k, y, applied), forecast)
         fallback = contract.FALLBACK_CODES.get(status.fallback, 0)
+        rejected, self._rejected_before = (self.rejections.total - self._rejected_before,
+                                           self.rejections.total)
         outputs = (to_msg(contract.CONTROL, k, u),
                    to_msg(contract.CONTROLLER_STATUS, k, [status.solve_time_s, status.iterations,
                                                           float(status.ok), fallback,
-                                                          float(bool(status.warning))]))
-        self._control_pub.publish(outputs[0])
-        self._status_pub.publish(outputs[1])
+                                                          float(bool(status.warning))]),
+                   to_diagnostic_array(k, [controller_diagnostic(
+                       k, status, max_wall_time_s=self.config.max_wall_time_s,
+                       rejected_messages=rejected)]))
+        for out, pub in zip(outputs, self._answer_publishers()):
+            pub.publish(out)
         if not status.ok:
             self.get_logger().warn(f'step {k}: {status.reason}; fallback {status.fallback}')
         if status.warning and status.warning != self._last_warning:   # once per new warning

@@ -3,22 +3,25 @@
 On the weather of step k it integrates the previous step with the control in force and
 publishes y(k) and x(k); on a control for the current step it makes it the control in force
 and acknowledges it on the applied-control topic. A control that misses its step (real-time
-mode) leaves the last one in force, and that is what is acknowledged.
+mode) leaves the last one in force, and that is what is acknowledged. Each step's health
+(clamped state, saturated or missing control, rejected messages) goes to /diagnostics.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from greenhouse_ros.bag import contract
+from greenhouse_ros.diagnostics import plant_diagnostic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import PlantSimConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
+from greenhouse_ros.nodes._messages import from_msg, Rejections, to_diagnostic_array, to_msg
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.plant import VanHentenPlant
@@ -36,16 +39,21 @@ class PlantSim(Node):
         self._u = np.zeros(3)                 # control in force
         self._applied_step = -1               # last step whose control was acknowledged
         self.rejections = Rejections(self.get_logger())
+        self._saturated = False               # the control in force was cut to the actuators
+        self._rejected_before = 0             # rejections counted up to the previous step
+        self._health = to_diagnostic_array(0, [plant_diagnostic(0)])   # of the step published
         self._measurement_pub = self.create_publisher(
-            Float64MultiArray, contract.MEASUREMENT.name, _qos.STREAM)
+            Float64MultiArray, contract.MEASUREMENT.name, _qos.PUBLISH)
         self._state_pub = self.create_publisher(Float64MultiArray, contract.STATE.name,
-                                                _qos.STREAM)
+                                                _qos.PUBLISH)
         self._applied_pub = self.create_publisher(
-            Float64MultiArray, contract.APPLIED_CONTROL.name, _qos.STREAM)
+            Float64MultiArray, contract.APPLIED_CONTROL.name, _qos.PUBLISH)
+        self._diagnostics_pub = self.create_publisher(
+            DiagnosticArray, contract.DIAGNOSTICS_TOPIC, _qos.PUBLISH)
         self.create_subscription(Float64MultiArray, contract.WEATHER.name, self._on_weather,
-                                 _qos.STREAM)
+                                 _qos.SUBSCRIBE)
         self.create_subscription(Float64MultiArray, contract.CONTROL.name, self._on_control,
-                                 _qos.STREAM)
+                                 _qos.SUBSCRIBE)
         self.get_logger().info(f'van Henten plant from x0={self._x.tolist()}')
 
     def _on_weather(self, msg: Float64MultiArray) -> None:
@@ -62,13 +70,19 @@ class PlantSim(Node):
                                     f'{self._step}: dropped')
             return
         if k > 0:
-            if self._applied_step < k - 1:   # missed deadline: the last control stays in force
+            missed = self._applied_step < k - 1
+            if missed:   # missed deadline: the last control stays in force
                 self.get_logger().warn(f'no control for step {k - 1}: keeping '
                                        f'{self._u.tolist()} in force')
                 self._acknowledge(k - 1)
             self._x, report = self.plant.step(self._x, self._u, self._d)
             if not report.ok:
                 self.get_logger().warn(f'step {k}: clamped {", ".join(report.clamped)}')
+            rejected, self._rejected_before = (self.rejections.total - self._rejected_before,
+                                               self.rejections.total)
+            self._health = to_diagnostic_array(k, [plant_diagnostic(
+                k, clamped=report.clamped, saturated=self._saturated, missed_control=missed,
+                rejected_messages=rejected)])
         self._d = sample.values
         self._step = k
         self._publish(k)
@@ -76,6 +90,7 @@ class PlantSim(Node):
     def _publish(self, k: int) -> None:
         self._measurement_pub.publish(to_msg(contract.MEASUREMENT, k, self.plant.output(self._x)))
         self._state_pub.publish(to_msg(contract.STATE, k, self._x))
+        self._diagnostics_pub.publish(self._health)
         if self._applied_step == k:
             self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u))
 
@@ -89,6 +104,7 @@ class PlantSim(Node):
                                    f'at step {self._step}: dropped', throttle_duration_sec=2.0)
             return
         self._u, saturated = self.plant.saturate(sample.values)
+        self._saturated = saturated
         if saturated:
             self.get_logger().warn(f'step {sample.step}: control {sample.values.tolist()} '
                                    f'saturated to {self._u.tolist()}')

@@ -44,15 +44,15 @@ class WeatherReplayer(Node):
         self.rejections = Rejections(self.get_logger())
         self._step = -1
         self._last_publish = 0.0
-        self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, _qos.STREAM)
+        self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, _qos.PUBLISH)
         self._weather_pub = self.create_publisher(Float64MultiArray, contract.WEATHER.name,
-                                                  _qos.STREAM)
+                                                  _qos.PUBLISH)
         self._forecast_pub = self.create_publisher(Float64MultiArray, contract.FORECAST.name,
-                                                   _qos.STREAM)
+                                                   _qos.PUBLISH)
         self.create_subscription(Float64MultiArray, contract.APPLIED_CONTROL.name,
-                                 self._on_applied_control, _qos.STREAM)
+                                 self._on_applied_control, _qos.SUBSCRIBE)
         self.create_subscription(Float64MultiArray, contract.MEASUREMENT.name,
-                                 self._on_measurement, _qos.STREAM)
+                                 self._on_measurement, _qos.SUBSCRIBE)
         self._started_at = time.monotonic()
         # Lock-step polls for start-up and lost messages; real time starts a step per tick.
         period = 0.1 if c.real_time_factor == 0 else self.weather.step_s / c.real_time_factor

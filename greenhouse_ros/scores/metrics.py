@@ -69,6 +69,62 @@ def _mean_or_zero(values: NDArray[np.float64]) -> float:
     return float(values.mean()) if values.size else 0.0
 
 
+def temperature_violations(d: NDArray[np.float64], y: NDArray[np.float64]
+                           ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Rows below the night and below the day minimum temperature (d, y: one row per step)."""
+    night, temp = d[:, 0] < NIGHT_RADIATION, y[:, 2]
+    return night & (temp < NIGHT_TEMP_MIN_C), ~night & (temp < DAY_TEMP_MIN_C)
+
+
+def humidity_violations(y: NDArray[np.float64]) -> NDArray[np.bool_]:
+    return y[:, 3] > RH_MAX_PCT
+
+
+def epi(dry_matter_g_m2: float, heat_w_m2_sum: float, co2_mg_m2_s_sum: float,
+        step_s: float) -> float:
+    """EPI [Hfl m-2] from the final dry weight and the inputs summed over the steps."""
+    return (C_PRI1 + C_PRI2 * dry_matter_g_m2 * 1e-3
+            - step_s * (C_HEAT * heat_w_m2_sum + C_CO2 * 1e-6 * co2_mg_m2_s_sum))
+
+
+@dataclass
+class RunningScores:
+    """The running metrics of a run fed one row at a time, in constant time per row (the
+    recorder's /greenhouse/metrics over a season), equal to score() of the rows so far."""
+
+    step_s: float = 900.0
+    rows: int = 0
+    temp_violations: int = 0
+    hum_violations: int = 0
+    heat_w_m2_sum: float = 0.0
+    co2_mg_m2_s_sum: float = 0.0
+    dry_matter_g_m2: float = float('nan')
+
+    def add(self, d: NDArray[np.float64], y: NDArray[np.float64],
+            u_before: NDArray[np.float64] | None) -> None:
+        """Row k: d(k), y(k), and the input applied over [k-1, k) (None for row 0)."""
+        night_viol, day_viol = temperature_violations(d[None, :], y[None, :])
+        self.temp_violations += int(night_viol[0] or day_viol[0])
+        self.hum_violations += int(humidity_violations(y[None, :])[0])
+        if u_before is not None:
+            u = np.nan_to_num(u_before)
+            self.heat_w_m2_sum += float(u[2])
+            self.co2_mg_m2_s_sum += float(u[0])
+        self.dry_matter_g_m2 = float(y[0])
+        self.rows += 1
+
+    def metrics(self) -> dict[str, float]:
+        """The fields of /greenhouse/metrics but rejected_messages (SPEC §6 units)."""
+        h, n = self.step_s, max(self.rows, 1)
+        return {'temp_violation_pct': 100.0 * self.temp_violations / n,
+                'hum_violation_pct': 100.0 * self.hum_violations / n,
+                'epi_hfl_m2': epi(self.dry_matter_g_m2, self.heat_w_m2_sum,
+                                  self.co2_mg_m2_s_sum, h),
+                'dry_matter_g_m2': self.dry_matter_g_m2,
+                'heating_kwh_m2': h * self.heat_w_m2_sum / 3.6e6,
+                'co2_kg_m2': h * self.co2_mg_m2_s_sum * 1e-6}
+
+
 def score(trajectory: Trajectory, *, step_s: float | None = None,
           bounds: OutputBounds = OutputBounds()) -> Scores:
     """Compute the Scores of a trajectory (SPEC §6)."""
@@ -76,16 +132,12 @@ def score(trajectory: Trajectory, *, step_s: float | None = None,
     y, d = trajectory.y, trajectory.d
     u = trajectory.u[:trajectory.steps]
     n_rows = len(trajectory)
-    night = d[:, 0] < NIGHT_RADIATION
     temp, rh, co2 = y[:, 2], y[:, 3], y[:, 1]
-    night_viol = night & (temp < NIGHT_TEMP_MIN_C)
-    day_viol = ~night & (temp < DAY_TEMP_MIN_C)
-    hum_viol = rh > RH_MAX_PCT
+    night_viol, day_viol = temperature_violations(d, y)
+    hum_viol = humidity_violations(y)
     _, t_max = bounds.temperature(d[:, 0])
     u_heat, u_co2 = np.nan_to_num(u[:, 2]), np.nan_to_num(u[:, 0])
     dry_matter = float(y[-1, 0])
-    epi = (C_PRI1 + C_PRI2 * dry_matter * 1e-3
-           - h * float(np.sum(C_HEAT * u_heat + C_CO2 * 1e-6 * u_co2)))
     times = trajectory.solve_time_s[:trajectory.steps]
     times = times[np.isfinite(times)]
     ok = trajectory.ok[:trajectory.steps]
@@ -95,7 +147,7 @@ def score(trajectory: Trajectory, *, step_s: float | None = None,
         day_temp_dev_C=_mean_or_zero(DAY_TEMP_MIN_C - temp[day_viol]),
         hum_violation_pct=100.0 * float(np.mean(hum_viol)),
         hum_dev_pct=_mean_or_zero(rh[hum_viol] - RH_MAX_PCT),
-        epi_hfl_m2=epi,
+        epi_hfl_m2=epi(dry_matter, float(np.sum(u_heat)), float(np.sum(u_co2)), h),
         dry_matter_g_m2=dry_matter,
         heating_kwh_m2=h * float(np.sum(u_heat)) / 3.6e6,
         co2_kg_m2=h * float(np.sum(u_co2)) * 1e-6,

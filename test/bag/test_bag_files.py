@@ -7,7 +7,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 import numpy as np
 import pytest
 
-from greenhouse_ros.bag import BagFormatError, contract, read_bag
+from greenhouse_ros.bag import BagFormatError, contract, read_bag, Sample, TrajectoryAssembler
 from greenhouse_ros.bag.schema import message_definition
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import RuleBasedController
@@ -128,3 +128,22 @@ def test_schema_text_is_the_full_concatenated_definition():
     assert [s.splitlines()[0] for s in sections[1:]] == [
         'MSG: std_msgs/msg/MultiArrayLayout', 'MSG: std_msgs/msg/MultiArrayDimension']
     assert 'MSG: builtin_interfaces/msg/Time' in message_definition(contract.CLOCK_TYPE)
+
+
+def test_a_step_whose_state_was_not_recorded_is_not_a_complete_row(known_run):
+    """A run stopped between a step's measurement and its state ends one row earlier."""
+    assembler = TrajectoryAssembler()
+    for k in range(4):
+        assembler.add(contract.WEATHER, Sample(k, known_run.d[k]))
+        assembler.add(contract.MEASUREMENT, Sample(k, known_run.y[k]))
+        if k < 3:
+            assembler.add(contract.STATE, Sample(k, known_run.x[k]))
+            assembler.add(contract.APPLIED_CONTROL, Sample(k, known_run.u[k]))
+    assert assembler.last_complete_step() == 2 and assembler.row(3) is None
+    trajectory = assembler.trajectory()
+    assert len(trajectory) == 3 and np.isfinite(trajectory.x).all()
+    assembler.add(contract.STATE, Sample(3, known_run.x[3]))
+    assert assembler.last_complete_step() == 3
+    assembler.forget_before(2)   # what the recorder does once rows 0..2 are scored
+    assert assembler.row(3) is not None and assembler.row(2) is None
+    assert min(min(per_step) for per_step in assembler.samples.values()) == 2

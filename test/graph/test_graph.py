@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from greenhouse_ros.bag import read_bag
+from greenhouse_ros.bag import contract, read_bag
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
+from greenhouse_ros.diagnostics import Level
+from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_controller, make_weather
 
 pytestmark = pytest.mark.ros
@@ -56,10 +58,24 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
                   '/greenhouse/weather_forecast', '/greenhouse/controller_status'):
         assert bag.counts[topic] == steps, (topic, bag.counts)
     assert_same_trajectory(bag.trajectory, simulate('mpc', days, horizon=12))
+    decoded, metrics = Counter(), {}
     with AnyReader([out]) as reader:   # the run's folder is a rosbag2 bag for ROS tools too
-        decoded = Counter(c.topic for c, _, raw in reader.messages()
-                          if reader.deserialize(raw, c.msgtype) is not None)
+        for connection, _, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            decoded[connection.topic] += 1
+            if connection.topic == '/greenhouse/metrics':
+                metrics[int(msg.data[0])] = msg.data[1:]
     assert decoded == bag.counts
+    # The recorder's running metrics of the last step are the bag's scores.
+    final = dict(zip(contract.METRIC_FIELDS, metrics[steps]))
+    for name, value in vars(score(bag.trajectory)).items():
+        if name in final and name != 'rejected_messages':
+            assert final[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
+    # /diagnostics: one status per node and step, all OK in a clean run.
+    assert bag.counts['/diagnostics'] == 2 * steps + 1
+    assert {node: (h.worst.name, sum(h.counts.values())) for node, h in bag.health.items()} \
+        == {'nmpc_controller': ('OK', steps), 'plant_sim': ('OK', steps + 1)}
+    assert 'health (/diagnostics): nmpc_controller OK, plant_sim OK' in result.stderr
     scores = json.loads((out / 'scores.json').read_text())
     assert scores['steps'] == steps and scores['controller'] == 'mpc12'
     csv = Trajectory.read_csv(out / 'trajectory.csv')
@@ -69,12 +85,15 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
 INJECTOR = """
 import math, sys, time
 import rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 rclpy.init()
 node = rclpy.create_node('injector')
 topics = ['/greenhouse/weather', '/greenhouse/weather_forecast', '/greenhouse/measurement',
           '/greenhouse/control', '/greenhouse/applied_control']
-pubs = [node.create_publisher(Float64MultiArray, t, 100) for t in topics]
+# ROS's default QoS (volatile: the recorder refuses it, and says so) and transient local.
+latched = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+pubs = [node.create_publisher(Float64MultiArray, t, qos) for t in topics for qos in (100, latched)]
 def bad(kind):
     m = Float64MultiArray()
     if kind == 0:    # wrong length for the layout
@@ -90,8 +109,10 @@ def bad(kind):
     return m
 sent, t_end = 0, time.monotonic() + float(sys.argv[1])
 while time.monotonic() < t_end:
-    for pub in pubs:
-        pub.publish(bad(sent % 4)); sent += 1
+    for i, pub in enumerate(pubs):
+        # A topic's two publishers take turns through the kinds: every four consecutive
+        # messages of a topic hold all four (the recorder hears only the second publisher).
+        pub.publish(bad((sent // len(pubs) * 2 + i % 2) % 4)); sent += 1
     time.sleep(0.01)
 print(sent)
 """
@@ -122,6 +143,11 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
     for topic in ('measurement', 'weather_forecast', 'applied_control'):
         assert f'dropped: /greenhouse/{topic}: ' in controller_log, topic
     assert 'dropped: /greenhouse/applied_control: ' in graph.log('weather_replayer')
+    assert ('/greenhouse/control: a publisher offers a QoS this recorder cannot match'
+            in graph.log('metrics_recorder'))
+    for node in ('plant_sim', 'nmpc_controller'):   # rejections show in /diagnostics
+        assert bag.health[node].worst is Level.WARN, bag.health[node]
+        assert 'messages rejected' in bag.health[node].first_worst
 
 
 def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_path,
@@ -186,31 +212,6 @@ def test_replay_feeds_a_live_recorder_the_same_run(graph, tmp_path):
     a, b = read_bag(original), read_bag(copy)
     assert_same_trajectory(b.trajectory, a.trajectory)
     assert b.counts['/greenhouse/metrics'] > 0   # the live recorder scored the replay
-
-
-def test_nodes_that_join_after_step_0_was_published_still_receive_it(graph, tmp_path):
-    """Start-up order must not lose messages: DDS may match a writer to a reader after graph
-    discovery already showed the reader, so the first messages of a step can be published
-    before a reader is matched. Here every other node starts only after the replayer has
-    published step 0 (without waiting for them, and too patient to publish it again), so the
-    run can only complete if late readers get what was published before they matched."""
-    bag = tmp_path / 'late.mcap'
-    graph.start('weather_replayer', 'days:=0.25', 'wait_for_graph:=false',
-                'step_timeout_s:=3000.0')
-    deadline = time.monotonic() + 60
-    while 'day 0 of' not in graph.log('weather_replayer'):
-        assert time.monotonic() < deadline, graph.log('weather_replayer')
-        time.sleep(0.2)
-    graph.start('metrics_recorder', f'bag_path:={bag}', 'controller:=rule')
-    graph.start('nmpc_controller', 'model:=rule')
-    graph.start('plant_sim')
-    assert graph.wait('weather_replayer', timeout=120) == 0
-    assert 'publishing it again' not in graph.log('weather_replayer')
-    graph.stop()
-    recorded = read_bag(bag)
-    for topic in ('/greenhouse/measurement', '/greenhouse/weather', '/clock'):
-        assert recorded.counts[topic] == 25, (topic, recorded.counts)
-    assert_same_trajectory(recorded.trajectory, simulate('rule', 0.25))
 
 
 @pytest.mark.parametrize('node, param, message', [

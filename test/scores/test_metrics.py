@@ -1,5 +1,6 @@
 """Scores on hand-made trajectories with known answers (SPEC §6)."""
 
+import dataclasses
 import json
 import math
 
@@ -8,6 +9,7 @@ import pytest
 
 from greenhouse_ros.closed_loop import Trajectory
 from greenhouse_ros.scores import markdown_table, score, write_scores_json
+from greenhouse_ros.scores.metrics import RunningScores
 
 SPEC_KEYS = {'temp_violation_pct', 'night_temp_dev_C', 'day_temp_dev_C', 'hum_violation_pct',
              'hum_dev_pct', 'epi_hfl_m2', 'dry_matter_g_m2', 'heating_kwh_m2', 'co2_kg_m2',
@@ -85,3 +87,26 @@ def test_json_has_the_spec_keys_and_the_table_a_row_per_run(tmp_path):
     table = markdown_table([s, s], names=['a', 'b']).splitlines()
     assert len(table) == 4 and table[2].startswith('| a |') and 'EPI [Hfl m-2]' in table[0]
     assert not any(isinstance(v, float) and math.isnan(v) for v in data.values())
+
+
+def first_rows(t, n):
+    u = t.u[:n].copy()
+    u[-1] = np.nan   # the last row has no applied input
+    return dataclasses.replace(t, d=t.d[:n], u=u, x=t.x[:n], y=t.y[:n],
+                               solve_time_s=t.solve_time_s[:n], iterations=t.iterations[:n],
+                               status=t.status[:n], ok=t.ok[:n], clamped=t.clamped[:n])
+
+
+def test_running_scores_equal_the_batch_scores_at_every_step():
+    """The recorder's running metrics, fed one row at a time, are score() of the rows so far."""
+    rng = np.random.default_rng(3)
+    rows = 60
+    t = hand_made(rad=rng.choice([0.0, 300.0], rows), temp=rng.uniform(8, 22, rows),
+                  rh=rng.uniform(60, 95, rows), u=rng.uniform(0, [1.2, 7.5, 150], (rows - 1, 3)),
+                  dry_matter_g_m2=80.0)
+    running = RunningScores(step_s=t.step_s)
+    for k in range(rows):
+        running.add(t.d[k], t.y[k], t.u[k - 1] if k else None)
+        batch = score(first_rows(t, k + 1)).as_dict()
+        for name, value in running.metrics().items():
+            assert value == pytest.approx(batch[name], rel=1e-12, abs=1e-12), (k, name)
