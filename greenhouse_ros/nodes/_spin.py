@@ -13,10 +13,24 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import rclpy  # noqa: E402
 from rclpy.exceptions import ParameterException  # noqa: E402
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from rclpy.executors import (Executor, ExternalShutdownException,  # noqa: E402
+                             SingleThreadedExecutor)
 from rclpy.node import Node  # noqa: E402
 
 from greenhouse_ros.errors import GreenhouseError  # noqa: E402
+
+
+def make_executor() -> Executor:
+    """rclpy's EventsExecutor (C++, Jazzy's rclpy.experimental) where it exists: it spends a
+    third of the CPU per message of the SingleThreadedExecutor (bench/bench_soak.py: 0.2-0.5
+    against 0.5-1.0 CPU s per simulated day per node with the thermostat), and the graph is
+    mostly message handling; else the SingleThreadedExecutor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
 
 T = TypeVar('T')
 N = TypeVar('N', bound=Node)
@@ -29,7 +43,7 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
     code = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.5)
