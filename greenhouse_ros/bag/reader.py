@@ -30,6 +30,16 @@ class BagFormatError(GreenhouseError, ValueError):
     """A file is not an MCAP bag of this contract, or it was cut short."""
 
 
+class BagConflictError(BagFormatError):
+    """Two messages of one topic and step say different things (another sender on the
+    domain, or a node that changed its mind): which one is the run is not the reader's call."""
+
+
+ON_CONFLICT = ('refuse', 'first')
+"""What read_bag does with conflicting messages: refuse the bag (the default), or keep the first
+message of each topic and step, as the live nodes act on the first."""
+
+
 @dataclass
 class TrajectoryAssembler:
     """Collects decoded samples by topic and step, and builds the Trajectory they describe."""
@@ -37,13 +47,25 @@ class TrajectoryAssembler:
     samples: dict[str, dict[int, Sample]] = field(default_factory=dict)
     rejected: int = 0
     duplicates: int = 0
+    """Messages repeating an earlier one of their topic and step to the bit (a node saying a
+    step again): harmless, counted."""
+    conflicts: int = 0
+    """Messages that differ from the first of their topic and step: two senders disagree about
+    the run, and the first is kept only provisionally (read_bag)."""
+    first_conflicts: list[tuple[str, int]] = field(default_factory=list)
+    """(topic, step) of the first few conflicts, to name them."""
 
     def add(self, topic: Topic, sample: Sample) -> None:
         per_step = self.samples.setdefault(topic.name, {})
-        if sample.step in per_step:   # the first message of a step counts
+        first = per_step.get(sample.step)
+        if first is None:
+            per_step[sample.step] = sample
+        elif np.array_equal(first.values, sample.values, equal_nan=True):
             self.duplicates += 1
-            return
-        per_step[sample.step] = sample
+        else:
+            self.conflicts += 1
+            if len(self.first_conflicts) < 5:
+                self.first_conflicts.append((topic.name, sample.step))
 
     def add_message(self, topic_name: str, dims: list[contract.Dimension], data: Any,
                     data_offset: int = 0) -> Sample | None:
@@ -121,7 +143,8 @@ class TrajectoryAssembler:
             solve_time_s=status[:, 0], iterations=np.nan_to_num(status[:, 1]).astype(np.int64),
             status=[''] * rows, ok=ok, clamped=[''] * rows, controller=controller,
             scenario=scenario, start=start, step_s=step_s,
-            meta={'rejected_messages': self.rejected, 'duplicate_messages': self.duplicates})
+            meta={'rejected_messages': self.rejected, 'duplicate_messages': self.duplicates,
+                  'conflicting_messages': self.conflicts})
 
 
 @dataclass
@@ -185,14 +208,19 @@ def bag_file(path: Path) -> Path:
     return path
 
 
-def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
+def read_bag(path: str | Path, *, allow_truncated: bool = False,
+             on_conflict: str = 'refuse') -> Bag:
     """Read and assemble a bag of this contract: an MCAP file or a rosbag2 folder of one.
 
     Raises:
         FileNotFoundError: no such file.
         BagFormatError: not MCAP, not the ROS 2 profile of this contract, or cut short
             (unless allow_truncated, which keeps every complete record).
+        BagConflictError: two messages of one topic and step differ (unless on_conflict is
+            'first': the first counts, and the conflicts are counted in the trajectory's meta).
     """
+    if on_conflict not in ON_CONFLICT:
+        raise ValueError(f'on_conflict={on_conflict!r}: expected one of {ON_CONFLICT}')
     path = bag_file(Path(path))
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -248,6 +276,13 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False) -> Bag:
     if not any(t.name in counts for t in contract.TOPICS):
         raise BagFormatError(f'{path}: holds none of the greenhouse topics '
                              f'({", ".join(sorted(counts)) or "no messages"})')
+    if assembler.conflicts and on_conflict == 'refuse':
+        shown = ', '.join(f'{topic} step {step}' for topic, step in assembler.first_conflicts)
+        more = assembler.conflicts - len(assembler.first_conflicts)
+        raise BagConflictError(
+            f'{path}: {assembler.conflicts} messages differ from the first of their topic '
+            f'and step ({shown}{f", and {more} more" if more > 0 else ""}): two senders '
+            "disagree about the run; --on-conflict first keeps each step's first message")
     start = metadata.get('start')
     try:
         trajectory = assembler.trajectory(

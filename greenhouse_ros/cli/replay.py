@@ -24,8 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    # A clear error for a foreign or cut-off file, before any publishing.
-    path = read_bag(args.bag).path
+    # A clear error for a foreign or cut-off file, before any publishing; a bag with
+    # conflicting messages is replayed as recorded, conflicts and all.
+    path = read_bag(args.bag, on_conflict='first').path
     if args.rate <= 0:
         raise ValueError(f'rate={args.rate!r}: must be > 0')
     if args.domain_id is not None:

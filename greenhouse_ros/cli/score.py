@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 import sys
 
-from greenhouse_ros.bag import read_bag
+from greenhouse_ros.bag import ON_CONFLICT, read_bag
 from greenhouse_ros.scores import markdown_table, score, write_figures
 
 
@@ -21,26 +21,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write each bag's figures to DIR/<bag name>/")
     parser.add_argument('--allow-truncated', action='store_true',
                         help='score what a cut-off (unfinalised) bag holds instead of failing')
+    parser.add_argument('--on-conflict', choices=ON_CONFLICT, default='refuse',
+                        help='two different messages of one topic and step: refuse the bag '
+                             "(exit 2, default) or keep each step's first message")
 
 
 def main(args: argparse.Namespace) -> int:
     rows, names, records = [], [], []
     folders: set[str] = set()
     for path in args.bags:
-        bag = read_bag(path, allow_truncated=args.allow_truncated)
+        bag = read_bag(path, allow_truncated=args.allow_truncated, on_conflict=args.on_conflict)
         scores = score(bag.trajectory)
         name = bag.metadata.get('controller') or path.stem
         rows.append(scores)
         names.append(f'{name} ({path.name})')
         rejected = bag.trajectory.meta.get('rejected_messages', 0)
+        conflicts = bag.trajectory.meta.get('conflicting_messages', 0)
         records.append({'bag': str(path), **{k: (None if isinstance(v, float) and math.isnan(v)
                                                  else v) for k, v in scores.as_dict().items()},
-                        'rejected_messages': rejected, 'truncated': bag.truncated,
+                        'rejected_messages': rejected, 'conflicting_messages': conflicts,
+                        'truncated': bag.truncated,
                         'diagnostics': {node: h.as_dict() for node, h in bag.health.items()}})
         note = ' (truncated)' if bag.truncated else ''
         health = f'; health: {bag.health_line()}' if bag.health else ''
+        kept = f', {conflicts} conflicting messages (the first kept)' if conflicts else ''
         print(f'{path}: {bag.trajectory.steps} steps{note}, {rejected} rejected messages'
-              f'{health}', file=sys.stderr)
+              f'{kept}{health}', file=sys.stderr)
         if args.plot is not None:
             name = path.stem if path.stem not in folders else f'{path.parent.name}-{path.stem}'
             folders.add(name)

@@ -1,13 +1,16 @@
 """Bags on disk: a foreign writer of the same contract, cut-off files, foreign files."""
 
 from datetime import datetime
+import subprocess
+import sys
 
 from mcap.writer import Writer as RawWriter
 from mcap_ros2.writer import Writer as Ros2Writer
 import numpy as np
 import pytest
 
-from greenhouse_ros.bag import BagFormatError, contract, read_bag, Sample, TrajectoryAssembler
+from greenhouse_ros.bag import (BagConflictError, BagFormatError, contract, read_bag, Sample,
+                                TrajectoryAssembler)
 from greenhouse_ros.bag.schema import message_definition
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import RuleBasedController
@@ -77,6 +80,28 @@ def test_messages_that_break_the_contract_are_counted_and_skipped(tmp_path, know
     bag = read_bag(path)
     assert bag.trajectory.meta['rejected_messages'] == 2
     np.testing.assert_array_equal(bag.trajectory.y, known_run.y)
+
+
+def test_different_messages_for_one_step_refuse_the_bag_unless_told(tmp_path, known_run):
+    """A forged, plausible measurement of step 1 beside the plant's: never picked silently."""
+    path = tmp_path / 'forged.mcap'
+    forged = message(contract.MEASUREMENT, 1, known_run.y[1] + [0.0, 0.0, 1.0, 0.0])
+    repeated = message(contract.WEATHER, 2, known_run.d[2])   # said again, to the bit
+    write_foreign_bag(path, known_run, extra=[(contract.MEASUREMENT.name, forged),
+                                              (contract.WEATHER.name, repeated)])
+    with pytest.raises(BagConflictError,
+                       match=r'1 messages differ .* \(/greenhouse/measurement step 1\)'):
+        read_bag(path)
+    kept = read_bag(path, on_conflict='first')
+    np.testing.assert_array_equal(kept.trajectory.y, known_run.y)   # the plant's came first
+    assert kept.trajectory.meta['conflicting_messages'] == 1
+    assert kept.trajectory.meta['duplicate_messages'] == 1
+    cli = subprocess.run([sys.executable, '-m', 'greenhouse_ros.cli.main', 'score', str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 2 and '/greenhouse/measurement step 1' in cli.stderr
+    cli = subprocess.run([sys.executable, '-m', 'greenhouse_ros.cli.main', 'score', str(path),
+                          '--on-conflict', 'first'], capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0 and '1 conflicting messages (the first kept)' in cli.stderr
 
 
 def test_a_cut_off_bag_is_a_clear_error_unless_asked_to_recover(tmp_path, known_run):

@@ -29,8 +29,8 @@ def test_each_kind_is_named_once_whatever_the_order_and_a_flood_is_summarised():
     individual = [line for line in log.lines if line.startswith('dropped: ')]
     assert len(individual) == Rejections.FIRST + 1
     summaries = [line for line in log.lines if line.startswith('dropped ') and 'so far' in line]
-    assert [line.split()[1] for line in summaries] == ['8', '10', '16', '32', '64', '100',
-                                                      '128', '256', '512']
+    counts = [line.split()[1] for line in summaries]
+    assert counts == ['8', '10', '16', '32', '64', '100', '128', '256', '512']
 
 
 def test_kinds_told_apart_are_bounded():
