@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+from types import FrameType
 
 from greenhouse_ros import __version__
 from greenhouse_ros.cli import bench, crossval, dataset, replay, run, score, simulate, train
@@ -32,18 +34,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as SIGINT is (a service manager's stop, or `kill`): the same clean
+    stop, the graph's nodes stopped and the bag finalised, then exit status 143."""
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     module, _ = SUBCOMMANDS[args.command]
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return module.main(args)
     except (GreenhouseError, FileNotFoundError) as error:
         print(f'greenhouse-ros {args.command}: error: {error}', file=sys.stderr)
         return 2
+    except Terminated:
+        print(f'greenhouse-ros {args.command}: terminated', file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f'greenhouse-ros {args.command}: interrupted', file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == '__main__':

@@ -19,6 +19,9 @@ R = TypeVar('R')
 
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # The CLI turns SIGTERM into an interrupt (cli/main.py); a worker, which the parent stops
+    # with SIGTERM, must simply die of it.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def parallel_map(func: Callable[[T], R], tasks: Iterable[T], jobs: int) -> Iterator[R]:

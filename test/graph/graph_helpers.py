@@ -21,6 +21,19 @@ def executable(name: str) -> str:
     return path
 
 
+def child_pid(parent: int, name: str) -> int:
+    """The pid of the child process of `parent` whose command line names `name`."""
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            ppid = int(stat.read_text().rsplit(')', 1)[1].split()[1])
+            command = (stat.parent / 'cmdline').read_bytes().decode(errors='replace')
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == parent and name in command:
+            return int(stat.parent.name)
+    raise LookupError(f'no child of {parent} runs {name}')
+
+
 @pytest.fixture
 def ros_env():
     """An environment with a ROS domain of this test's own, so tests cannot hear each other."""

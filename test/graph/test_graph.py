@@ -3,16 +3,17 @@
 from collections import Counter
 from datetime import datetime
 import json
+import os
 import signal
 import subprocess
 import time
 
-from graph_helpers import executable
+from graph_helpers import child_pid, executable
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from greenhouse_ros.bag import contract, read_bag
+from greenhouse_ros.bag import BagFormatError, contract, read_bag
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
 from greenhouse_ros.diagnostics import Level
 from greenhouse_ros.scores import score
@@ -150,8 +151,10 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
         assert 'messages rejected' in bag.health[node].first_worst
 
 
+@pytest.mark.parametrize('sig, code', [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_path,
-                                                                  sigint_default):
+                                                                  sigint_default, sig, code):
+    """SIGINT (Ctrl-C) and SIGTERM (kill, a service manager) stop the graph alike."""
     out = tmp_path / 'cut'
     run = subprocess.Popen([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
                             '--days', '5', '--horizon', '8', '--out', str(out)],
@@ -163,9 +166,9 @@ def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_p
             log.read_text() if log.exists() else ''):
         time.sleep(0.2)
     time.sleep(1.0)
-    run.send_signal(signal.SIGINT)
+    run.send_signal(sig)
     _, stderr = run.communicate(timeout=60)
-    assert run.returncode == 130, stderr
+    assert run.returncode == code, stderr
     bag = read_bag(out / 'run.mcap')
     assert not bag.truncated
     assert 96 < bag.trajectory.steps < 480
@@ -174,6 +177,35 @@ def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_p
     score = subprocess.run([executable('greenhouse-ros'), 'score', str(out / 'run.mcap')],
                            capture_output=True, text=True, timeout=60)
     assert score.returncode == 0 and f'{bag.trajectory.steps} steps' in score.stderr
+
+
+@pytest.mark.parametrize('node', ['weather_replayer', 'plant_sim', 'nmpc_controller',
+                                  'metrics_recorder'])
+def test_a_node_killed_mid_run_fails_the_run_by_name_and_its_bag_still_scores(ros_env, tmp_path,
+                                                                              node):
+    """kill -9 of any node: `run` exits 2 naming it; the recorder, stopped cleanly, finalises
+    the bag, and a recorder killed itself leaves every complete chunk (256 KiB, about 640
+    steps) for --allow-truncated."""
+    out = tmp_path / 'killed'
+    run = subprocess.Popen([executable('greenhouse-ros'), 'run', '--controller', 'rule',
+                            '--days', '10', '--out', str(out), '--no-figures'], env=ros_env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = out / 'logs' / 'weather_replayer.log'
+    deadline = time.monotonic() + 180
+    while 'day 8 of 10' not in (log.read_text() if log.exists() else ''):
+        assert time.monotonic() < deadline and run.poll() is None, run.stderr
+        time.sleep(0.1)
+    os.kill(child_pid(run.pid, node), signal.SIGKILL)
+    _, stderr = run.communicate(timeout=120)
+    assert run.returncode == 2 and f'{node} exited with -9' in stderr, stderr
+    killed_recorder = node == 'metrics_recorder'
+    if killed_recorder:
+        with pytest.raises(BagFormatError, match='truncated or corrupt'):
+            read_bag(out / 'run.mcap')
+    bag = read_bag(out / 'run.mcap', allow_truncated=killed_recorder)
+    assert bag.truncated == killed_recorder
+    assert 600 <= bag.trajectory.steps < 960
+    assert_same_trajectory(bag.trajectory, simulate('rule', 10), rows=len(bag.trajectory))
 
 
 def test_real_time_mode_keeps_the_last_control_when_the_controller_is_late(graph, tmp_path):
