@@ -67,7 +67,7 @@ class Rejections:
 
     def report(self, topic: str, error: Exception) -> None:
         n = self.counts[topic] = self.counts.get(topic, 0) + 1
-        kind = (topic, _NUMBER.sub('#', str(error)))
+        kind = (topic, fault_kind(str(error)))
         new_kind = kind not in self._kinds and len(self._kinds) < self.KINDS
         if new_kind:
             self._kinds.add(kind)
@@ -78,3 +78,8 @@ class Rejections:
 
 
 _NUMBER = re.compile(r'[-+]?\d+(\.\d*)?([eE][-+]?\d+)?')
+
+
+def fault_kind(text: str) -> str:
+    """An error's kind: its text with every number replaced by '#'."""
+    return _NUMBER.sub('#', text)

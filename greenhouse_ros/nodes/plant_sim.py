@@ -65,10 +65,9 @@ class PlantSim(Node):
         if k == self._step:          # the replayer said it again: so do we
             self._publish(k)
             return
-        if k != self._step + 1:
-            self.get_logger().error(f'{contract.WEATHER.name}: step {k} after step '
-                                    f'{self._step}: dropped')
-            return
+        if k != self._step + 1:   # not the replayer's next step: someone else's, counted
+            return self.rejections.report(contract.WEATHER.name, ContractError(
+                f'{contract.WEATHER.name}: step {k} after step {self._step}, not the next'))
         if k > 0:
             missed = self._applied_step < k - 1
             if missed:   # missed deadline: the last control stays in force

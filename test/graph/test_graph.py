@@ -9,6 +9,7 @@ import subprocess
 import time
 
 from graph_helpers import child_pid, executable
+import injector
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
@@ -16,6 +17,8 @@ from rosbags.highlevel import AnyReader
 from greenhouse_ros.bag import BagFormatError, contract, read_bag
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
 from greenhouse_ros.diagnostics import Level
+from greenhouse_ros.errors import ContractError
+from greenhouse_ros.nodes._messages import fault_kind
 from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_controller, make_weather
 
@@ -83,45 +86,26 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
     np.testing.assert_array_equal(csv.y, bag.trajectory.y)
 
 
-INJECTOR = """
-import math, sys, time
-import rclpy
-from rclpy.qos import DurabilityPolicy, QoSProfile
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-rclpy.init()
-node = rclpy.create_node('injector')
-topics = ['/greenhouse/weather', '/greenhouse/weather_forecast', '/greenhouse/measurement',
-          '/greenhouse/control', '/greenhouse/applied_control']
-# ROS's default QoS (volatile: the recorder refuses it, and says so) and transient local.
-latched = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-pubs = [node.create_publisher(Float64MultiArray, t, qos) for t in topics for qos in (100, latched)]
-def bad(kind):
-    m = Float64MultiArray()
-    if kind == 0:    # wrong length for the layout
-        m.layout.dim = [MultiArrayDimension(label='sample', size=1, stride=5),
-                        MultiArrayDimension(label='step,a,b,c,d', size=5, stride=5)]
-        m.data = [1.0, 2.0]
-    elif kind == 1:  # no layout at all
-        m.data = [0.0, 1.0, 2.0, 3.0]
-    else:            # right layout: a non-finite value (2), or absurd ones for step 3 (3)
-        m.layout.dim = [MultiArrayDimension(label='sample', size=1, stride=4),
-                        MultiArrayDimension(label='step,u_co2,u_vent,u_heat', size=4, stride=4)]
-        m.data = [3.0, 0.1, math.nan, 10.0] if kind == 2 else [3.0, 1e308, 1e308, 1e308]
-    return m
-sent, t_end = 0, time.monotonic() + float(sys.argv[1])
-while time.monotonic() < t_end:
-    for i, pub in enumerate(pubs):
-        # A topic's two publishers take turns through the kinds: every four consecutive
-        # messages of a topic hold all four (the recorder hears only the second publisher).
-        pub.publish(bad((sent // len(pubs) * 2 + i % 2) % 4)); sent += 1
-    time.sleep(0.01)
-print(sent)
-"""
+def test_the_injectors_kinds_each_break_the_contract_their_own_way():
+    """The stranger's 17 kinds, decoded offline: each refused with its own reason on every
+    input topic, but the foreign step, which is valid (and only foreign to the season)."""
+    assert len(injector.KINDS) >= 15
+    for kind, (make, reason) in injector.KINDS.items():
+        for topic in injector.TOPICS:
+            dims, data, offset = make(topic)
+            if reason is None:
+                assert contract.decode(topic, dims, data, offset).step == injector.FOREIGN_STEP
+                continue
+            with pytest.raises(ContractError) as refused:
+                contract.decode(topic, dims, data, offset)
+            assert reason in str(refused.value), (kind, topic.name, str(refused.value))
 
 
 def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(graph, tmp_path):
+    """17 kinds of bad or foreign message on every input topic before and during a season:
+    the bag's trajectory and scores are simulate's, bit for bit."""
     bag_path = tmp_path / 'dirty.mcap'
-    injector = subprocess.Popen([executable('python'), '-c', INJECTOR, '20'], env=graph.env,
+    stranger = subprocess.Popen([executable('python'), injector.__file__, '20'], env=graph.env,
                                 stdout=subprocess.PIPE, text=True)
     graph.start('metrics_recorder', f'bag_path:={bag_path}')
     graph.start('plant_sim')
@@ -129,18 +113,30 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
     time.sleep(3.0)   # let the bad messages flow before and during the season
     graph.start('weather_replayer', 'days:=10.0')
     assert graph.wait('weather_replayer', timeout=120) == 0, graph.log('weather_replayer')
-    sent = int(injector.communicate(timeout=60)[0])
+    sent = int(stranger.communicate(timeout=60)[0])
     graph.stop()
-    assert sent > 500
+    assert sent > 1000
     bag = read_bag(bag_path)
     assert bag.trajectory.steps == 960, bag.counts
     assert bag.trajectory.meta['rejected_messages'] > 100
-    assert_same_trajectory(bag.trajectory, simulate('rule', 10))
+    assert bag.trajectory.meta['conflicting_messages'] == 0
+    reference = simulate('rule', 10)
+    for name in ('d', 'x', 'y'):
+        np.testing.assert_array_equal(getattr(bag.trajectory, name), getattr(reference, name))
+    np.testing.assert_array_equal(bag.trajectory.u[:-1], reference.u[:-1])
+    ours, theirs = score(bag.trajectory).as_dict(), score(reference).as_dict()
+    timing = {'solve_time_median_ms', 'solve_time_p95_ms', 'solve_time_total_s', 'controller',
+              'scenario'}
+    assert {k: v for k, v in ours.items() if k not in timing} \
+        == {k: v for k, v in theirs.items() if k not in timing}
     plant_log, controller_log = graph.log('plant_sim'), graph.log('nmpc_controller')
-    assert 'dropped: /greenhouse/control: step 3: u_vent=nan is not finite' in plant_log
-    assert 'dropped: /greenhouse/control: step 3: u_co2=1e+308 is outside' in plant_log
-    assert 'dropped: /greenhouse/weather: layout has 0 dimensions' in plant_log
+    named = [fault_kind(line) for line in plant_log.splitlines()
+             if 'dropped: /greenhouse/control: ' in line]
+    for kind, (_, reason) in injector.KINDS.items():   # the first of each kind is named
+        if reason is not None:   # (kinds that differ only in numbers are one kind)
+            assert any(fault_kind(reason) in line for line in named), kind
     assert 'messages on /greenhouse/control so far' in plant_log   # floods are summarised
+    assert f'/greenhouse/weather: step {injector.FOREIGN_STEP} after step' in plant_log
     for topic in ('measurement', 'weather_forecast', 'applied_control'):
         assert f'dropped: /greenhouse/{topic}: ' in controller_log, topic
     assert 'dropped: /greenhouse/applied_control: ' in graph.log('weather_replayer')
