@@ -3,9 +3,10 @@ and Jacobian, Hessian), the QP, the line search, the solver's own work, and the 
 
 Usage: python bench/bench_mpc_profile.py [--controllers gru24 lstm24 mpc24]
        [--scenario season-40] [--start 2014-03-04] [--days 0.5] [--backend casadi]
-       [--rti-method sqpmethod direct]
-`--rti-method` profiles each neural controller once per real-time-iteration method
-(MPCConfig.rti_method); the van Henten MPC solves with IPOPT either way.
+       [--rti-method sqpmethod direct] [--qp-solver piqp highs]
+`--rti-method` and `--qp-solver` profile each neural controller once per real-time-iteration
+method (MPCConfig.rti_method) and QP solver (MPCConfig.qp_solver); the van Henten MPC solves
+with IPOPT either way.
 Runs each controller's closed loop (`simulate`'s, in-process) over the same stretch, one after
 the other, and prints per component the median and p95 over the steps [ms] and its share of
 the median step. Components come from CasADi's own solver statistics (wall time per function,
@@ -124,6 +125,7 @@ def main() -> None:
     parser.add_argument('--backend', choices=NETWORK_BACKENDS, default='casadi')
     parser.add_argument('--rti-method', nargs='+', choices=RTI_METHODS,
                         default=[NEURAL_MPC.rti_method])
+    parser.add_argument('--qp-solver', nargs='+', default=[NEURAL_MPC.qp_solver])
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     overrides: dict[str, Any] = {'days': args.days}
@@ -132,11 +134,12 @@ def main() -> None:
     weather = ScenarioConfig(**{**vars(scenario), **overrides}).make_weather()
     print(f'{args.scenario}: {weather.start:%Y-%m-%d} +{len(weather) / 96:g} d '
           f'({len(weather)} steps), {args.backend} back-end; times in ms\n')
-    runs = [(name, method) for name in args.controllers
-            for method in (args.rti_method if split_name(name)[0] in NEURAL else [''])]
-    for name, method in runs:
+    runs = [(name, method, qp) for name in args.controllers
+            for method, qp in ([(m, q) for m in args.rti_method for q in args.qp_solver]
+                               if split_name(name)[0] in NEURAL else [('', '')])]
+    for name, method, qp in runs:
         family, horizon = split_name(name)
-        config = replace(NEURAL_MPC, rti_method=method) if method else None
+        config = replace(NEURAL_MPC, rti_method=method, qp_solver=qp) if method else None
         controller = make_controller(family, horizon=horizon, backend=args.backend,
                                      mpc_config=config, weather=weather)
         mpc = getattr(controller, 'primary', controller)
@@ -152,7 +155,7 @@ def main() -> None:
                                               -medians[k]))
         median_step = float(np.median([r['step'] for r in rows]))
         fallbacks = sum(step['fallback'] for step in profiler.steps)
-        label = f'{name}, {method}' if method else name
+        label = f'{name}, {method}, {qp}' if method else name
         print(f'### {label}: {len(rest)} steps after the first (that one: '
               f'{1e3 * first["step"]:.0f} ms), fallbacks {fallbacks:.0f}, line searches '
               f'without sufficient decrease {profiler.line_search_unmet}, EPI '

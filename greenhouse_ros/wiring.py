@@ -26,7 +26,10 @@ OFFLINE = ('oracle',)
 """Controllers that need the whole scenario's weather before the first step: the in-process
 loop only (`simulate`, `bench table`), not the ROS graph."""
 NEURAL_MPC = MPCConfig(
-    solver='rti', hessian='gauss-newton', qp_solver='highs', regularization=0.1,
+    # PIQP (a sparse proximal interior point that ships with CasADi) solves the real-time
+    # iteration's QP in 0.36 of HiGHS's time and to its tolerance, where HiGHS at 1e-3 is off
+    # the exact QP solution by up to 6e-3 (README, "Where a step's time goes").
+    solver='rti', hessian='gauss-newton', qp_solver='piqp', regularization=0.1,
     sqp_iterations=1, line_search_steps=3, parallel_threads=2, expand=False, tol=1e-4,
     # sqpmethod's step without its second Jacobian (control/rti.py): the same closed loop,
     # GRU24 5.459 on season-40 either way, in 0.7 of the time (bench/bench_mpc_profile.py).

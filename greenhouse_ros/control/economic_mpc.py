@@ -56,6 +56,7 @@ _QUIET_QP: dict[str, dict[str, Any]] = {
     'qpoases': {'printLevel': 'none'},
     'highs': {'highs': {'output_flag': False}},
     'daqp': {},
+    'piqp': {'piqp': {'verbose': False}},
 }
 
 

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from greenhouse_ros.closed_loop import run_closed_loop
-from greenhouse_ros.control import economic_mpc, EconomicMPC, VanHentenPrediction
+from greenhouse_ros.control import (economic_mpc, EconomicMPC, Measurement, MPCConfig,
+                                    VanHentenPrediction)
+from greenhouse_ros.plant import VanHentenPlant
+from greenhouse_ros.plant.plant import ACTUATOR_MAX
 from greenhouse_ros.wiring import make_weather, NEURAL_MPC
 
 HORIZON = 6
@@ -68,3 +71,23 @@ def test_a_failed_qp_is_a_failure_that_says_so(weather, monkeypatch):
     trajectory, calls = _run('van_henten', 'direct', weather, 2, qp_solver='qrqp')
     assert not trajectory.ok[0] and trajectory.status[0].startswith('QP failed: ')
     assert calls[0]['iter_count'] == 0 and not calls[0]['success']
+
+
+@pytest.mark.parametrize('qp_solver', ['piqp', 'highs', 'qrqp'])
+def test_every_qp_solver_converges_to_ipopts_first_move(qp_solver, weather):
+    """On a fixed problem, the real-time iteration run to convergence with each QP solver
+    takes IPOPT's first move (the QP solver changes the steps, not the optimum). The van
+    Henten model: IPOPT with a network's exact Hessian takes minutes."""
+    name = 'van_henten'
+    k, y = 40, VanHentenPlant().output(np.array([0.0035, 0.001, 15.0, 0.008]))
+
+    def first_move(config):
+        mpc = EconomicMPC(_prediction(name), config)
+        u, status = mpc.act(Measurement(k, y, np.zeros(3)), weather.forecast(k, HORIZON))
+        assert status.ok, status.reason
+        return u
+    exact = first_move(MPCConfig(horizon=HORIZON, tol=1e-10, max_wall_time_s=60.0))
+    rti = first_move(replace(NEURAL_MPC, horizon=HORIZON, max_wall_time_s=60.0,
+                             qp_solver=qp_solver, sqp_iterations=40, bounds=MPCConfig().bounds,
+                             expand=True))
+    assert np.max(np.abs(rti - exact) / ACTUATOR_MAX) < 1e-5, (rti, exact)
