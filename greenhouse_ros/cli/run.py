@@ -2,8 +2,8 @@
 
 Starts metrics_recorder, plant_sim, nmpc_controller and weather_replayer, waits for the season
 to end (the replayer exits), stops the others with SIGINT (the recorder finalises the bag),
-scores the bag and leaves in --out: run.mcap, trajectory.csv, scores.json, the figures and
-each node's log under logs/.
+scores the bag and leaves in --out: run.mcap and its rosbag2 metadata.yaml, trajectory.csv,
+scores.json, the figures and each node's log under logs/.
 """
 
 from __future__ import annotations
