@@ -2,7 +2,7 @@
 # Use: metrics_recorder --ros-args --params-file config/metrics_recorder.yaml
 metrics_recorder:
   ros__parameters:
-    # MCAP file to write; empty: bags/run-<wall time>.mcap
+    # MCAP file to write, in a folder of its own (a rosbag2 bag); empty: bags/run-<wall time>/run.mcap
     bag_path: ''
     # publish running scores every N steps
     metrics_period_steps: 4

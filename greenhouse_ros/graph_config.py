@@ -110,7 +110,9 @@ MODELS = tuple(CONTROLLER_OF_MODEL)
 class MetricsRecorderConfig:
     """metrics_recorder: writes the run to MCAP and publishes running scores."""
 
-    bag_path: str = _param('', 'MCAP file to write; empty: bags/run-<wall time>.mcap')
+    bag_path: str = _param(
+        '', 'MCAP file to write, in a folder of its own (a rosbag2 bag); '
+            'empty: bags/run-<wall time>/run.mcap')
     metrics_period_steps: int = _param(4, 'publish running scores every N steps', (1, 10000))
     scenario: str = _param('', 'scenario name stored in the bag metadata')
     controller: str = _param('', 'controller name stored in the bag metadata')

@@ -38,7 +38,8 @@ class MetricsRecorder(Node):
     def __init__(self, **node_options: Any) -> None:
         super().__init__('metrics_recorder', **node_options)
         self.config = c = declare_config(self, MetricsRecorderConfig)
-        path = Path(c.bag_path or f'bags/run-{datetime.now():%Y%m%d-%H%M%S}.mcap')
+        # A folder per run: the folder is the rosbag2 bag (its metadata.yaml names one file).
+        path = Path(c.bag_path or f'bags/run-{datetime.now():%Y%m%d-%H%M%S}/run.mcap')
         self.assembler = TrajectoryAssembler()
         self.rejections = Rejections(self.get_logger())
         self.running = RunningScores()
