@@ -22,7 +22,7 @@ def generate_launch_description():
         'start': ('', 'first day YYYY-MM-DD'),
         'horizon': ('24', 'horizon [steps of 900 s]'),
         'real_time_factor': ('0.0', '0 = lock-step'),
-        'bag_path': ('', 'MCAP file (default bags/run-<time>.mcap)'),
+        'bag_path': ('', 'MCAP file (default bags/run-<time>/run.mcap)'),
     }
     actions = [DeclareLaunchArgument(name, default_value=default, description=text)
                for name, (default, text) in arguments.items()]
