@@ -65,8 +65,16 @@ def bag_metadata(file_name: str, topics: list[TopicInfo], *, start_ns: int, end_
     }
 
 
-def serialize(metadata: dict[str, Any]) -> str:
-    return yaml.safe_dump(metadata, sort_keys=False)
+class _PlainDumper(yaml.SafeDumper):
+    """Writes a mapping used twice twice, as rosbag2 does: no YAML anchors and aliases."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def serialize(metadata: Any) -> str:
+    """YAML as rosbag2 writes it: keys in the given order, no anchors."""
+    return yaml.dump(metadata, Dumper=_PlainDumper, sort_keys=False)
 
 
 def described_files(folder: Path) -> list[str]:

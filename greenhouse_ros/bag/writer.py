@@ -37,15 +37,9 @@ class OfferedQos:
                 'avoid_ros_namespace_conventions': False}
 
     def yaml(self) -> str:
-        """rosbag2's YAML (version 9: policies as strings; unset durations as 0)."""
-        def duration(name: str, value: tuple[int, int]) -> str:
-            return f'  {name}:\n    sec: {value[0]}\n    nsec: {value[1]}\n'
-        return (f'- history: {self.history}\n  depth: {self.depth}\n'
-                f'  reliability: {self.reliability}\n  durability: {self.durability}\n'
-                + duration('deadline', (0, 0)) + duration('lifespan', (0, 0))
-                + '  liveliness: automatic\n'
-                + duration('liveliness_lease_duration', (0, 0))
-                + '  avoid_ros_namespace_conventions: false\n')
+        """rosbag2's YAML of the profile (version 9: policies as strings; unset durations as 0),
+        as the channel metadata `offered_qos_profiles` holds it."""
+        return rosbag2.serialize([self.profile()])
 
 
 class BagWriter:

@@ -20,16 +20,23 @@ from rclpy.node import Node  # noqa: E402
 from greenhouse_ros.errors import GreenhouseError  # noqa: E402
 
 
+EXECUTOR_VARIABLE = 'GREENHOUSE_ROS_EXECUTOR'
+"""'events' (the default) or 'single': which executor the nodes spin on."""
+
+
 def make_executor() -> Executor:
-    """rclpy's EventsExecutor (C++, Jazzy's rclpy.experimental) where it exists: it spends a
-    third of the CPU per message of the SingleThreadedExecutor (bench/bench_soak.py: 0.2-0.5
-    against 0.5-1.0 CPU s per simulated day per node with the thermostat), and the graph is
-    mostly message handling; else the SingleThreadedExecutor."""
+    """rclpy's EventsExecutor (C++, Jazzy's rclpy.experimental) where it exists: it spends
+    0.35-0.6 of the CPU per message of the SingleThreadedExecutor (`GREENHOUSE_ROS_EXECUTOR=single
+    python bench/bench_soak.py --days 3 --controller rule` against the same without it), and
+    the graph is mostly message handling; else, or when asked, the SingleThreadedExecutor."""
+    choice = os.environ.get(EXECUTOR_VARIABLE, 'events')
+    if choice not in ('events', 'single'):
+        raise GreenhouseError(f'{EXECUTOR_VARIABLE}={choice!r}: expected events or single')
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:
         return SingleThreadedExecutor()
-    return EventsExecutor()
+    return EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
 
 
 T = TypeVar('T')

@@ -69,7 +69,9 @@ def test_the_folder_and_the_file_open_in_rosbags_and_every_message_decodes(tmp_p
 def test_metadata_is_rosbag2s_version_9_in_the_folder_and_in_the_file(tmp_path):
     path = tmp_path / 'run' / 'run.mcap'
     counts = write_small_bag(path)
-    folder = yaml.safe_load((path.parent / rosbag2.METADATA_FILE).read_text())
+    text = (path.parent / rosbag2.METADATA_FILE).read_text()
+    assert '&id' not in text and '*id' not in text   # plain YAML, no anchors, as rosbag2's
+    folder = yaml.safe_load(text)
     info = folder['rosbag2_bagfile_information']
     with path.open('rb') as stream:
         records = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}

@@ -255,5 +255,13 @@ def test_nodes_refuse_bad_parameters_at_start(ros_env, node, param, message):
     assert message in result.stdout + result.stderr
 
 
+def test_a_node_refuses_an_unknown_executor_by_name(ros_env):
+    result = subprocess.run([executable('plant_sim')],
+                            env=dict(ros_env, GREENHOUSE_ROS_EXECUTOR='multi'),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "GREENHOUSE_ROS_EXECUTOR='multi': expected events or single" in result.stderr
+
+
 def test_the_embedded_synthetic_start_is_the_benchmark_season():
     assert make_weather('synthetic', days=1).start == datetime(2014, 2, 9)
