@@ -30,7 +30,7 @@ setup(
     maintainer_email='maintainers@greenhouse-ros.invalid',
     description='Lettuce greenhouse under economic and neural MPC, as ROS 2 nodes',
     license='Apache-2.0',
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest'], 'ray': ['ray']},
     entry_points={
         'console_scripts': [
             'greenhouse-ros = greenhouse_ros.cli.main:main',

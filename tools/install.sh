@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
 # Install greenhouse_ros and its pinned dependencies into a virtual environment (default .venv).
 #   tools/install.sh          runtime dependencies
-#   tools/install.sh --test   plus the test tools
+#   tools/install.sh --ray    plus Ray, for `--executor ray` (requirements-ray.txt)
+#   tools/install.sh --test   plus the test tools and Ray
 # torch comes first and pinned (requirements.txt), so nothing pulls a multi-GB CUDA build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=${GREENHOUSE_VENV:-.venv}
+with_test=0 with_ray=0
+for flag in "$@"; do
+  case "$flag" in
+    --test) with_test=1 with_ray=1 ;;
+    --ray) with_ray=1 ;;
+    *) echo "install: unknown option '$flag' (expected --test or --ray)" >&2; exit 2 ;;
+  esac
+done
 python=${PYTHON:-$(command -v python3.11 || command -v python3)}
 
 if [ ! -x "$venv/bin/python" ]; then
@@ -28,7 +37,10 @@ if ! "$venv/bin/python" -c 'import l4casadi' 2>/dev/null; then
   CMAKE_POLICY_VERSION_MINIMUM=3.5 pip_install --no-build-isolation \
     "$(grep -E '^l4casadi==' requirements-l4casadi.txt)"
 fi
-if [ "${1:-}" = "--test" ]; then
+if [ "$with_ray" = 1 ]; then
+  pip_install -r requirements-ray.txt
+fi
+if [ "$with_test" = 1 ]; then
   pip_install -r requirements-test.txt
 fi
 # PEP 660: with wheel present (l4casadi needs it) pip would otherwise fall back to the

@@ -16,20 +16,24 @@ look close to 100 %.
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 import json
 import math
 from pathlib import Path
 import sys
 import time
-from typing import Mapping
+from typing import Callable, Iterator, Mapping
 
-from greenhouse_ros.cli._interrupt import Interruptible
+from greenhouse_ros.cli._executor import add_executor_arguments, executor_config
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
 from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.interrupt import Interruptible
 from greenhouse_ros.scenarios import load_scenario, ScenarioConfig
 from greenhouse_ros.scores import (markdown_table, read_scores_json, score, Scores,
                                    write_scores_json)
+from greenhouse_ros.sweeps import ExecutorConfig, run_units, SweepError, Unit
+from greenhouse_ros.weather import Weather
 from greenhouse_ros.wiring import controller_name, make_controller, NEURAL, scenario_name
 
 HORIZONS = (6, 12, 18, 24, 30)
@@ -68,21 +72,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', type=Path, default=Path('results') / 'table5',
                         help='output folder (default results/table5)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    add_executor_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
     if any(h < 1 for h in args.horizons):
         raise ConfigError(f'horizons={args.horizons!r}: each must be >= 1')
     runs = list(BASELINES) + [(m, h) for m in args.models for h in args.horizons]
+    scenarios = []
     for name in args.scenario:
         scenario = load_scenario(name)
         if args.days is not None:
             scenario = ScenarioConfig(**{**vars(scenario), 'days': args.days})
+        scenarios.append(scenario)
+    executor = executor_config(args)
+    # Every (scenario, controller) run is a unit; runs whose folder is complete are read back.
+    done: dict[tuple[str, str], tuple[Trajectory, Scores]] = {}
+    todo: list[Unit[RunSpec]] = []
+    for scenario in scenarios:
+        weather = scenario.make_weather()
+        for family, horizon in runs:
+            spec = RunSpec(family, horizon, scenario.name, weather, args.backend)
+            loaded = _load_run(args.out / scenario.name, spec)
+            if loaded is not None:
+                done[spec.key] = loaded
+            else:
+                todo.append(Unit(f'{spec.controller} on {scenario.name}', spec))
+    failed: SweepError | None = None
+    try:
+        for spec, result in _execute(todo, executor):
+            folder = args.out / spec.scenario / spec.controller
+            folder.mkdir(parents=True, exist_ok=True)
+            result.trajectory.write_csv(folder / 'trajectory.csv')
+            write_scores_json(result.scores, folder / 'scores.json')
+            done[spec.key] = (result.trajectory, result.scores)
+    except SweepError as error:   # write the tables that are complete, then report the rest
+        failed = error
+    for scenario in scenarios:
+        keys = [(scenario.name, controller_name(f, h)) for f, h in runs]
+        if not all(key in done for key in keys):
+            print(f'bench table {scenario.name}: not written, runs failed', file=sys.stderr)
+            continue
         out = args.out / scenario.name
-        runs_done = [_run_or_load(family, horizon, scenario, out, args)
-                     for family, horizon in runs]
-        trajectories = [trajectory for trajectory, _ in runs_done]
-        rows = [scores for _, scores in runs_done]
+        trajectories = [done[key][0] for key in keys]
+        rows = [done[key][1] for key in keys]
         text = table_markdown(scenario, rows)
         (out / 'table5.md').write_text(text)
         (out / 'table5.json').write_text(json.dumps(table_json(scenario, rows), indent=1) + '\n')
@@ -92,38 +125,86 @@ def main(args: argparse.Namespace) -> int:
         print(text)
         print(f'bench table {scenario.name}: wrote {", ".join(written)} to {out}/',
               file=sys.stderr)
+    if failed is not None:
+        raise failed
     return 0
 
 
-def _run_or_load(family: str, horizon: int, scenario: ScenarioConfig, out: Path,
-                 args: argparse.Namespace) -> tuple[Trajectory, Scores]:
-    """A run and its scores, read back when its folder holds both (the CSV carries no solve
-    times or fallbacks, so the scores come from its scores.json)."""
-    from tqdm import tqdm
-    folder = out / controller_name(family, horizon)
-    weather = scenario.make_weather()
+@dataclass(frozen=True)
+class RunSpec:
+    """One row of one table: a controller on a scenario's weather."""
+
+    family: str
+    horizon: int
+    scenario: str
+    weather: Weather
+    backend: str
+
+    @property
+    def controller(self) -> str:
+        return controller_name(self.family, self.horizon)
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return (self.scenario, self.controller)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    trajectory: Trajectory
+    scores: Scores
+    wall_s: float
+
+
+def _load_run(out: Path, spec: RunSpec) -> tuple[Trajectory, Scores] | None:
+    """A run read back when its folder holds both files (the CSV carries no solve times or
+    fallbacks, so the scores come from its scores.json)."""
+    folder = out / spec.controller
     if (folder / 'trajectory.csv').is_file() and (folder / 'scores.json').is_file():
-        return (Trajectory.read_csv(folder / 'trajectory.csv',
-                                    controller=controller_name(family, horizon),
-                                    scenario=scenario_name(weather)),
+        return (Trajectory.read_csv(folder / 'trajectory.csv', controller=spec.controller,
+                                    scenario=scenario_name(spec.weather)),
                 read_scores_json(folder / 'scores.json'))
-    controller = make_controller(family, horizon=horizon, backend=args.backend, weather=weather)
-    folder.mkdir(parents=True, exist_ok=True)
-    label = f'{controller.name} {scenario.name}'
+    return None
+
+
+def _simulate(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
+    controller = make_controller(spec.family, horizon=spec.horizon, backend=spec.backend,
+                                 weather=spec.weather)
     t0 = time.perf_counter()
-    with tqdm(total=len(weather), unit='step', desc=label, file=sys.stderr,
-              mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar, \
-            Interruptible() as interrupt:
-        def progress(k: int) -> None:
+    trajectory = run_closed_loop(controller, spec.weather, forecast_steps=spec.horizon or 24,
+                                 scenario=scenario_name(spec.weather), progress=progress)
+    return RunResult(trajectory, score(trajectory), time.perf_counter() - t0)
+
+
+def _run_unit(spec: RunSpec, shared: object) -> RunResult:
+    """A sweep unit: one run, in a worker process or on a cluster."""
+    return _simulate(spec)
+
+
+def _execute(todo: list[Unit[RunSpec]],
+             executor: ExecutorConfig) -> Iterator[tuple[RunSpec, RunResult]]:
+    """The runs of `todo` as they finish. In this process (the default) one at a time with a
+    bar of steps, stopping at the next step on Ctrl-C; otherwise as units of the executor, a bar
+    of runs (their processing times then include sharing the cores)."""
+    from tqdm import tqdm
+    interval = 0.5 if sys.stderr.isatty() else 30.0
+    if executor.kind == 'local' and executor.jobs <= 1:
+        for unit in todo:
+            spec = unit.args
+            with tqdm(total=len(spec.weather), unit='step', desc=unit.name, file=sys.stderr,
+                      mininterval=interval) as bar, Interruptible() as interrupt:
+                def progress(k: int) -> None:
+                    bar.update(1)
+                    interrupt.check()
+                result = _simulate(spec, progress)
+            print(f'{unit.name}: {result.wall_s:.0f} s', file=sys.stderr)
+            yield spec, result
+        return
+    with tqdm(total=len(todo), unit='run', file=sys.stderr, mininterval=interval) as bar:
+        for unit, result in run_units(_run_unit, todo, executor):
+            bar.set_postfix_str(f'{unit.name}: {result.wall_s:.0f} s')
             bar.update(1)
-            interrupt.check()
-        trajectory = run_closed_loop(controller, weather, forecast_steps=horizon or 24,
-                                     scenario=scenario_name(weather), progress=progress)
-    print(f'{label}: {time.perf_counter() - t0:.0f} s', file=sys.stderr)
-    scores = score(trajectory)
-    trajectory.write_csv(folder / 'trajectory.csv')
-    write_scores_json(scores, folder / 'scores.json')
-    return trajectory, scores
+            yield unit.args, result
 
 
 SHARE_COLUMNS = ("EPI of the oracle's [%]", "Gain over rule, of MPC24's [%]")

@@ -7,6 +7,7 @@ from pathlib import Path
 import sys
 from typing import Any
 
+from greenhouse_ros.cli._executor import add_executor_arguments, executor_config
 from greenhouse_ros.cli.train import add_training_arguments, training_config
 from greenhouse_ros.learning.cross_validation import (best, box_plots, cross_validate, grid,
                                                       learning_curve, PAPER_GRID, table3,
@@ -22,7 +23,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--folds', type=int, default=10)
     parser.add_argument('--fold', nargs='+', type=int, default=None,
                         help='run only these folds (default: all)')
-    parser.add_argument('--jobs', type=int, default=1, help='parallel processes')
     parser.add_argument('--max-test-windows', type=int, default=0,
                         help='score each fold on at most this many test windows, evenly '
                              'spread (0: all)')
@@ -31,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--curve-batch', type=int, default=None,
                         help="batch size of the learning curve (default: the best GRU's)")
     add_training_arguments(parser)
+    add_executor_arguments(parser, gpus=True)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -47,7 +48,7 @@ def main(args: argparse.Namespace) -> int:
                                 f'fold {row["fold"]}: RMSE {row["rmse"]:.4f}')
             bar.update(1)
         rows = cross_validate(args.data, cells, args.out, config, folds=args.folds,
-                              jobs=args.jobs, residual=args.residual,
+                              executor=executor_config(args), residual=args.residual,
                               max_test_windows=args.max_test_windows, progress=progress)
     rows = [r for r in rows if (r['arch'], r['window'], r['batch'], r['fold'])
             in {c.key for c in cells}]

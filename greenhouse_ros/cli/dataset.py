@@ -7,6 +7,7 @@ from pathlib import Path
 import sys
 import time
 
+from greenhouse_ros.cli._executor import add_executor_arguments, executor_config
 from greenhouse_ros.learning.dataset import (generate_dataset, generate_step_responses,
                                              plan_scenarios, StepResponseConfig)
 
@@ -16,7 +17,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="weather files, 'synthetic' or 'synthetic:SEED' (a year of the "
                              'embedded generator with that seed), each cut into crop cycles')
     parser.add_argument('--out', type=Path, required=True, help='dataset folder')
-    parser.add_argument('--jobs', type=int, default=1, help='parallel processes (one per core)')
     parser.add_argument('--days', type=float, default=40.0, help='crop cycle length [days]')
     parser.add_argument('--seed', type=int, default=0, help='seed of the scenario variation')
     parser.add_argument('--perturbation', type=float, default=0.05,
@@ -35,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='SPEC bounds and initial state for every episode, no input noise')
     parser.add_argument('--limit', type=int, default=0,
                         help='generate only the first N episodes of the plan (0: all)')
+    add_executor_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -48,17 +49,22 @@ def main(args: argparse.Namespace) -> int:
     have = {p.stem for p in existing.glob('*.npz')} if existing.is_dir() else set()
     todo = sum(1 for s in scenarios if s.episode_id not in have)
     steps = int(round(args.days * 96))
+    executor = executor_config(args)
     print(f'{len(scenarios)} episodes of {steps} steps planned, {todo} to generate '
-          f'with {args.jobs} job(s)', file=sys.stderr)
+          f'in {executor.describe()}', file=sys.stderr)
     t0 = time.perf_counter()
     with tqdm(total=todo, unit='episode', file=sys.stderr,
               mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
-        done = generate_dataset(scenarios, args.out, jobs=args.jobs,
+        done = generate_dataset(scenarios, args.out, executor=executor,
                                 progress=lambda episode_id: bar.update(1))
     wall = time.perf_counter() - t0
     on_disk = sum((existing / f'{s.episode_id}.npz').is_file() for s in scenarios)
-    print(f'generated {len(done)} episodes ({len(done) * steps} steps) in {wall:.0f} s; '
+    print(f'generated {len(done.ids)} episodes ({done.steps} steps) in {wall:.0f} s; '
           f'{args.out} holds {on_disk} episodes ({on_disk * steps} steps)')
+    if done.ids:
+        print(f'throughput: {done.steps / wall:.1f} steps per second of wall time, '
+              f'{done.steps_per_core_second:.1f} steps per core-second ({done.cpu_s:.0f} CPU s '
+              f'in the units)')
     if args.step_responses:
         config = StepResponseConfig(count=args.step_responses, horizon=args.step_horizon,
                                     seed=args.seed)

@@ -10,6 +10,7 @@ from types import FrameType
 from greenhouse_ros import __version__
 from greenhouse_ros.cli import bench, crossval, dataset, replay, run, score, simulate, train
 from greenhouse_ros.errors import GreenhouseError
+from greenhouse_ros.sweeps import SweepError
 
 SUBCOMMANDS = {
     'simulate': (simulate, 'run a closed loop in-process (no ROS) and score it'),
@@ -50,6 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return module.main(args)
+    except SweepError as error:   # the other units' results are saved; a rerun redoes these
+        print(f'greenhouse-ros {args.command}: {error}', file=sys.stderr)
+        return 1
     except (GreenhouseError, FileNotFoundError) as error:
         print(f'greenhouse-ros {args.command}: error: {error}', file=sys.stderr)
         return 2

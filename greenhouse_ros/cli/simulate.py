@@ -7,11 +7,11 @@ from datetime import datetime
 from pathlib import Path
 import sys
 
-from greenhouse_ros.cli._interrupt import Interruptible
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import Controller
 from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.interrupt import Interruptible
 from greenhouse_ros.scores import (markdown_table, score, Scores, write_figures,
                                    write_scores_json)
 from greenhouse_ros.weather import Weather

@@ -19,10 +19,10 @@ from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
-from greenhouse_ros.learning._parallel import parallel_map
-from greenhouse_ros.learning.dataset import load_dataset
+from greenhouse_ros.learning.dataset import Episode, load_dataset
 from greenhouse_ros.learning.networks import Architecture
 from greenhouse_ros.learning.train import evaluate, fold_split, train, TrainConfig
+from greenhouse_ros.sweeps import ExecutorConfig, run_units, Unit
 
 PAPER_GRID = {'arch': ('gru', 'lstm'), 'window': (6, 12, 18, 24), 'batch': (8, 16, 32)}
 Row = dict[str, Any]
@@ -49,17 +49,11 @@ def grid(archs: Iterable[str], windows_: Iterable[int], batches: Iterable[int],
     return [Cell(a, w, b, f) for a, w, b, f in itertools.product(archs, windows_, batches, folds)]
 
 
-_EPISODES: dict[str, list] = {}
-
-
-def run_cell(cell: Cell, data: str, config: TrainConfig, folds: int, residual: bool = True,
-             max_test_windows: int = 0) -> Row:
-    """Train and score one cell (in a worker process: one torch thread each)."""
+def run_cell(cell: Cell, episodes: list[Episode], config: TrainConfig, folds: int,
+             residual: bool = True, max_test_windows: int = 0) -> Row:
+    """Train and score one cell (one torch thread: a cell per core)."""
     import torch
     torch.set_num_threads(1)
-    if data not in _EPISODES:
-        _EPISODES[data] = load_dataset(data)
-    episodes = _EPISODES[data]
     split = fold_split(episodes, cell.window, cell.fold, folds)
     architecture = Architecture(arch=cell.arch, window=cell.window, residual=residual)
     predictor, history = train(episodes, split.train, architecture,
@@ -77,8 +71,10 @@ def run_cell(cell: Cell, data: str, config: TrainConfig, folds: int, residual: b
             'seconds': history.seconds}
 
 
-def _run(args: tuple[Cell, str, TrainConfig, int, bool, int]) -> Row:
-    return run_cell(*args)
+def _cell_unit(args: tuple[Cell, TrainConfig, int, bool, int], episodes: list[Episode]) -> Row:
+    """A sweep unit: one cell, on the dataset the driver loaded and shared."""
+    cell, config, folds, residual, max_test_windows = args
+    return run_cell(cell, episodes, config, folds, residual, max_test_windows)
 
 
 def read_results(path: Path) -> list[Row]:
@@ -95,23 +91,31 @@ def read_results(path: Path) -> list[Row]:
 
 
 def cross_validate(data: str | Path, cells: list[Cell], out: str | Path, config: TrainConfig, *,
-                   folds: int = 10, jobs: int = 1, residual: bool = True,
-                   max_test_windows: int = 0,
+                   folds: int = 10, jobs: int = 1, executor: ExecutorConfig | None = None,
+                   residual: bool = True, max_test_windows: int = 0,
                    progress: Callable[[Row], None] | None = None
                    ) -> list[Row]:
-    """Run every cell not yet in out/results.csv; returns all rows."""
+    """Run every cell not yet in out/results.csv, each a unit of `executor` (default: `jobs`
+    local processes); returns all rows. This process appends each row as its cell finishes,
+    so an interrupted run resumes; a failed cell does not stop the others (SweepError names it
+    once the rest are written)."""
+    executor = executor or ExecutorConfig(jobs=jobs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / 'results.csv'
     done = {(r['arch'], r['window'], r['batch'], r['fold']) for r in read_results(path)}
     todo = [c for c in cells if c.key not in done]
+    if not todo:
+        return read_results(path)
+    episodes = load_dataset(data)
     new_file = not path.exists()
     with path.open('a', newline='') as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         if new_file:
             writer.writeheader()
-        tasks = [(c, str(data), config, folds, residual, max_test_windows) for c in todo]
-        for row in parallel_map(_run, tasks, jobs):
+        units = [Unit(f'cell {c.arch} window {c.window} batch {c.batch} fold {c.fold}',
+                      (c, config, folds, residual, max_test_windows)) for c in todo]
+        for _, row in run_units(_cell_unit, units, executor, shared=episodes):
             writer.writerow(row)
             f.flush()
             if progress is not None:

@@ -38,8 +38,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timedelta
 import json
+import math
 import os
 from pathlib import Path
+import time
 from typing import Callable
 
 import numpy as np
@@ -49,10 +51,10 @@ from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import (ControlStatus, EconomicMPC, InputLimits, Measurement,
                                     MPCConfig, OutputBounds, VanHentenPrediction)
 from greenhouse_ros.errors import ConfigError, require
-from greenhouse_ros.learning._parallel import parallel_map
 from greenhouse_ros.plant.integrate import rk4
 from greenhouse_ros.plant.plant import ACTUATOR_MAX, X0
 from greenhouse_ros.plant.van_henten import output, state_from_output
+from greenhouse_ros.sweeps import ExecutorConfig, run_units, Unit
 from greenhouse_ros.weather import load_weather, NIGHT_RADIATION, synthetic_weather, Weather
 from greenhouse_ros.weather.conversions import co2_ppm_to_density
 from greenhouse_ros.weather.synthetic import ar1
@@ -205,7 +207,7 @@ def _open(source: str, start: datetime | None, days: float | None) -> Weather:
         if start is None:   # a whole year to cut seasons from
             return synthetic_weather(start=datetime(2014, 1, 1), days=365, seed=seed)
         return synthetic_weather(start=start, days=days or 40.0, seed=seed)
-    if source not in _RECORDS:   # each worker reads a file once
+    if source not in _RECORDS:   # a process reads a file once
         _RECORDS[source] = load_weather(source)
     return _RECORDS[source].select(start=start, days=days) if start else _RECORDS[source]
 
@@ -311,24 +313,48 @@ def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = Non
     return Episode(d=trajectory.d, u=u, y=trajectory.y)
 
 
-def _generate_one(args: tuple[Scenario, str]) -> str:
-    scenario, folder = args
+def _episode_unit(scenario: Scenario, records: dict[str, Weather]) -> tuple[Episode, float]:
+    """A sweep unit: one episode and the CPU seconds it took, from weather records the driver
+    loaded (a cluster's worker need not see the driver's files)."""
+    _RECORDS.update(records)
+    cpu = time.process_time()
     episode = run_episode(scenario)
-    target = Path(folder) / f'{scenario.episode_id}.npz'
+    return episode, time.process_time() - cpu
+
+
+def _write_episode(episode: Episode, target: Path) -> None:
     partial = target.with_suffix('.partial.npz')
     np.savez_compressed(partial, d=episode.d, u=episode.u, y=episode.y)
     os.replace(partial, target)   # atomic: a file is either whole or absent
-    return scenario.episode_id
+
+
+@dataclass
+class Generated:
+    """What `generate_dataset` made: the episodes' ids and their cost."""
+
+    ids: list[str]
+    steps: int
+    """Control steps of 900 s in the episodes made."""
+    cpu_s: float
+    """CPU seconds of the units that made them, wherever they ran."""
+
+    @property
+    def steps_per_core_second(self) -> float:
+        return self.steps / self.cpu_s if self.cpu_s > 0 else math.nan
 
 
 def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 1,
-                     progress: Callable[[str], None] | None = None) -> list[str]:
-    """Generate every missing episode of `scenarios` into `out`; returns the ids generated.
+                     executor: ExecutorConfig | None = None,
+                     progress: Callable[[str], None] | None = None) -> Generated:
+    """Generate every missing episode of `scenarios` into `out`.
 
     Resumable: episodes already on disk are kept, partial files of an interrupted run are
-    redone; the manifest must describe the same scenarios.
+    redone; the manifest must describe the same scenarios. Each episode is a unit of
+    `executor` (default: `jobs` local processes); this process writes its file. An episode that
+    fails does not stop the others (SweepError names it after the rest are written).
     """
     refuse_duplicate_ids(scenarios)
+    executor = executor or ExecutorConfig(jobs=jobs)
     out = Path(out)
     episodes = out / 'episodes'
     episodes.mkdir(parents=True, exist_ok=True)
@@ -347,11 +373,17 @@ def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 
     for stale in episodes.glob('*.partial.npz'):
         stale.unlink()
     todo = [s for s in scenarios if not (episodes / f'{s.episode_id}.npz').exists()]
-    done = []
-    for episode_id in parallel_map(_generate_one, [(s, str(episodes)) for s in todo], jobs):
-        done.append(episode_id)
+    files = sorted({s.weather for s in todo if synthetic_seed(s.weather) is None})
+    records = {source: _open(source, None, None) for source in files}
+    done = Generated(ids=[], steps=0, cpu_s=0.0)
+    units = [Unit(f'episode {s.episode_id}', s) for s in todo]
+    for unit, (episode, cpu_s) in run_units(_episode_unit, units, executor, shared=records):
+        _write_episode(episode, episodes / f'{unit.args.episode_id}.npz')
+        done.ids.append(unit.args.episode_id)
+        done.steps += len(episode.y) - 1
+        done.cpu_s += cpu_s
         if progress:
-            progress(episode_id)
+            progress(unit.args.episode_id)
     return done
 
 

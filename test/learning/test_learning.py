@@ -269,8 +269,8 @@ def test_dataset_generation_resumes_without_duplicating_episodes(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         generate_dataset(scenarios, out, progress=interrupt)
     (out / 'episodes' / f'{scenarios[1].episode_id}.partial.npz').write_bytes(b'half')
-    assert generate_dataset(scenarios, out) == [s.episode_id for s in scenarios[1:]]
-    assert generate_dataset(scenarios, out) == []
+    assert generate_dataset(scenarios, out).ids == [s.episode_id for s in scenarios[1:]]
+    assert generate_dataset(scenarios, out).ids == []
     files = sorted(p.name for p in (out / 'episodes').iterdir())
     assert files == sorted(f'{s.episode_id}.npz' for s in scenarios)
     episodes = load_dataset(out)
