@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from concurrent.futures import as_completed, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass
 import multiprocessing
 import os
@@ -212,17 +213,32 @@ def connect_ray(config: ExecutorConfig) -> tuple[Any, bool]:
         'log_to_driver': False,   # tqdm owns the terminal; a failure's traceback comes back
         'logging_level': 'WARNING',
     }
-    if address is None:
+    if address is None:   # 'local': a new instance, even where another runs on this machine
         options.update(include_dashboard=False,
                        num_cpus=config.jobs if config.jobs > 1 else os.cpu_count())
     try:
-        ray.init(address=address, **options)
+        ray.init(address=address or 'local', **options)
     except ConnectionError as error:
         raise ConfigError(f'address={address!r}: no Ray cluster there ({error})') from None
     resources = ray.cluster_resources()
     print(f'ray: {address or "local instance"}, {resources.get("CPU", 0):g} CPUs, '
           f'{resources.get("GPU", 0):g} GPUs', file=sys.stderr)
     return ray, address is None
+
+
+@contextmanager
+def session(config: ExecutorConfig) -> Iterator[None]:
+    """One Ray connection for several sweeps of one command (a local instance started once, not
+    per sweep); nothing for the local executor."""
+    if config.kind != 'ray':
+        yield
+        return
+    ray, started = connect_ray(config)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def _run_ray(func: Callable[[A, Any], R], units: list[Unit[A]], config: ExecutorConfig,

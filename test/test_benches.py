@@ -55,3 +55,18 @@ def test_soak_bench_samples_every_node_and_compares_the_loops():
         'weather_replayer', 'plant_sim', 'nmpc_controller', 'metrics_recorder']
     assert 'not sampled' not in result.stdout
     assert 'trajectories agree' in result.stdout and 'ratio graph / in-process' in result.stdout
+
+
+@pytest.mark.weather_data
+def test_sweep_cost_bench_prices_the_plan_and_every_cell_of_the_grid(shared_weather):
+    result = subprocess.run(
+        [sys.executable, str(BENCH / 'bench_sweep_cost.py'), '--windows', '32', '--mpc-days',
+         '0.05', '--cores', '2', '64'], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert '| mpc | 180 | 691,200 |' in result.stdout
+    cells = [line for line in lines if line.startswith(('| GRU |', '| LSTM |'))]
+    assert len(cells) == 24 and '240 cells:' in result.stdout
+    walls = [line for line in lines if line.startswith(('| 2 |', '| 64 |'))]
+    two, many = ([float(v) for v in line.strip('| ').split(' | ')] for line in walls)
+    assert two[2] > many[2] > 0   # more cores, less wall time

@@ -28,15 +28,28 @@ def run(*args):
 
 @pytest.fixture(scope='module')
 def cluster():
-    """A one-node Ray cluster started as `ray start --head` starts a user's head node."""
+    """A one-node Ray cluster started as `ray start --head` starts a user's head node. With
+    --block it stays this fixture's child and SIGTERM stops exactly its processes (`ray stop`
+    would kill every Ray instance on the machine, a user's own included)."""
     with socket.socket() as s:
         s.bind(('127.0.0.1', 0))
         port = s.getsockname()[1]
-    subprocess.run([RAY, 'start', '--head', f'--port={port}', '--num-cpus=2',
-                    '--node-ip-address=127.0.0.1', '--include-dashboard=false',
-                    '--disable-usage-stats'], check=True, capture_output=True, timeout=180)
+    head = subprocess.Popen([RAY, 'start', '--head', f'--port={port}', '--num-cpus=2',
+                             '--node-ip-address=127.0.0.1', '--include-dashboard=false',
+                             '--disable-usage-stats', '--block'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 180
+    while True:   # the head's GCS port answers once the cluster is up
+        assert head.poll() is None, 'ray start --head exited'
+        assert time.monotonic() < deadline, 'the Ray head did not come up in 180 s'
+        try:
+            socket.create_connection(('127.0.0.1', port), timeout=1).close()
+            break
+        except OSError:
+            time.sleep(0.5)
     yield f'127.0.0.1:{port}'
-    subprocess.run([RAY, 'stop', '--force'], capture_output=True, timeout=180)
+    head.terminate()
+    head.wait(timeout=120)
 
 
 def arrays(folder):
@@ -47,7 +60,8 @@ def arrays(folder):
     return out
 
 
-DATASET = ['dataset', '--weather', 'synthetic', '--days', '0.25', '--limit', '3']
+DATASET = ['dataset', '--weather', 'synthetic', '--days', '0.5', '--limit', '3',
+           '--step-responses', '10', '--step-horizon', '4']
 
 
 @pytest.fixture(scope='module')
@@ -63,12 +77,14 @@ def test_dataset_on_a_local_ray_instance_writes_the_local_executors_files(local_
     result = run(*DATASET, '--out', str(out), '--executor', 'ray', '--jobs', '2')
     assert 'in ray (local instance)' in result.stderr and 'ray: local instance, 2 CPUs' in \
         result.stderr
-    assert 'generated 3 episodes (72 steps)' in result.stdout
-    assert 'steps per core-second' in result.stdout
+    assert 'generated 3 episodes (144 steps)' in result.stdout
+    assert 'per core-second of the units: mpc' in result.stdout
+    assert result.stderr.count('ray: local instance') == 1   # one instance for both sweeps
     ours, theirs = arrays(out), arrays(local_dataset)
-    assert ours.keys() == theirs.keys() and len(ours) == 3
+    assert ours.keys() == theirs.keys() and len(ours) == 6   # episodes and step responses
     for name in ours:
-        for key in ('d', 'u', 'y'):
+        assert ours[name].keys() == theirs[name].keys()
+        for key in ours[name]:
             np.testing.assert_array_equal(ours[name][key], theirs[name][key], err_msg=name)
     assert (out / 'manifest.json').read_text() == (local_dataset / 'manifest.json').read_text()
 

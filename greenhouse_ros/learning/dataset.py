@@ -35,7 +35,7 @@ DIR/episodes/<id>.steps.npz (see `StepResponses`), their settings to DIR/step_re
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timedelta
 import json
 import math
@@ -330,17 +330,22 @@ def _write_episode(episode: Episode, target: Path) -> None:
 
 @dataclass
 class Generated:
-    """What `generate_dataset` made: the episodes' ids and their cost."""
+    """What `generate_dataset` made: the episodes' ids and, per policy, their cost."""
 
-    ids: list[str]
-    steps: int
-    """Control steps of 900 s in the episodes made."""
-    cpu_s: float
-    """CPU seconds of the units that made them, wherever they ran."""
+    ids: list[str] = field(default_factory=list)
+    steps: dict[str, int] = field(default_factory=dict)
+    """Control steps of 900 s made, per policy ('mpc', 'excitation')."""
+    cpu_s: dict[str, float] = field(default_factory=dict)
+    """CPU seconds of the units that made them, wherever they ran, per policy."""
 
-    @property
-    def steps_per_core_second(self) -> float:
-        return self.steps / self.cpu_s if self.cpu_s > 0 else math.nan
+    def add(self, scenario: Scenario, steps: int, cpu_s: float) -> None:
+        self.ids.append(scenario.episode_id)
+        self.steps[scenario.policy] = self.steps.get(scenario.policy, 0) + steps
+        self.cpu_s[scenario.policy] = self.cpu_s.get(scenario.policy, 0.0) + cpu_s
+
+    def steps_per_core_second(self, policy: str) -> float:
+        cpu = self.cpu_s.get(policy, 0.0)
+        return self.steps.get(policy, 0) / cpu if cpu > 0 else math.nan
 
 
 def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 1,
@@ -375,13 +380,11 @@ def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 
     todo = [s for s in scenarios if not (episodes / f'{s.episode_id}.npz').exists()]
     files = sorted({s.weather for s in todo if synthetic_seed(s.weather) is None})
     records = {source: _open(source, None, None) for source in files}
-    done = Generated(ids=[], steps=0, cpu_s=0.0)
+    done = Generated()
     units = [Unit(f'episode {s.episode_id}', s) for s in todo]
     for unit, (episode, cpu_s) in run_units(_episode_unit, units, executor, shared=records):
         _write_episode(episode, episodes / f'{unit.args.episode_id}.npz')
-        done.ids.append(unit.args.episode_id)
-        done.steps += len(episode.y) - 1
-        done.cpu_s += cpu_s
+        done.add(unit.args, len(episode.y) - 1, cpu_s)
         if progress:
             progress(unit.args.episode_id)
     return done
@@ -498,10 +501,19 @@ def _steps_path(folder: Path, episode_id: str) -> Path:
     return folder / 'episodes' / f'{episode_id}.steps.npz'
 
 
+def _step_response_unit(args: tuple[Episode, StepResponseConfig, int],
+                        shared: object) -> StepResponses:
+    """A sweep unit: one episode's branches."""
+    episode, config, seed = args
+    return step_responses(episode, config, seed)
+
+
 def generate_step_responses(folder: str | Path, config: StepResponseConfig = StepResponseConfig(),
-                            progress: Callable[[str], None] | None = None) -> list[str]:
-    """Write step responses for every episode of a dataset that has none yet; returns their
-    ids. The settings are kept in DIR/step_responses.json; other settings are refused."""
+                            progress: Callable[[str], None] | None = None, *,
+                            executor: ExecutorConfig | None = None) -> list[str]:
+    """Write step responses for every episode of a dataset that has none yet, each episode a
+    unit of `executor` (default: this process); returns their ids. The settings are kept in
+    DIR/step_responses.json; other settings are refused."""
     folder = Path(folder)
     settings = folder / 'step_responses.json'
     planned = asdict(config)
@@ -512,23 +524,25 @@ def generate_step_responses(folder: str | Path, config: StepResponseConfig = Ste
     else:
         settings.write_text(json.dumps(planned, indent=1) + '\n')
     manifest = json.loads((folder / 'manifest.json').read_text())
-    done = []
+    units = []
     for index, scenario in enumerate(manifest['scenarios']):
         episode_id = scenario['episode_id']
         source = folder / 'episodes' / f'{episode_id}.npz'
-        target = _steps_path(folder, episode_id)
-        if not source.exists() or target.exists():
+        if not source.exists() or _steps_path(folder, episode_id).exists():
             continue
         with np.load(source) as data:
             episode = Episode(d=data['d'], u=data['u'], y=data['y'])
-        branches = step_responses(episode, config, seed=int(np.random.SeedSequence(
-            [config.seed, index]).generate_state(1)[0]))
+        seed = int(np.random.SeedSequence([config.seed, index]).generate_state(1)[0])
+        units.append(Unit(episode_id, (episode, config, seed)))
+    done = []
+    for unit, branches in run_units(_step_response_unit, units, executor or ExecutorConfig()):
+        target = _steps_path(folder, unit.name)
         partial = target.with_suffix('.partial.npz')
         np.savez_compressed(partial, **asdict(branches))
         os.replace(partial, target)   # atomic, as the episodes
-        done.append(episode_id)
+        done.append(unit.name)
         if progress:
-            progress(episode_id)
+            progress(unit.name)
     return done
 
 

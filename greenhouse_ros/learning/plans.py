@@ -1,0 +1,99 @@
+"""Dataset plans (config/datasets/<name>.yaml): a whole `dataset` command as a named file.
+
+A plan holds what `greenhouse-ros dataset` takes on its command line: the weather sources
+(files, relative to the working directory, or 'synthetic:SEED'), the crop-cycle length, the
+seed, the exploration and the step responses. `dataset --plan NAME --out DIR` generates it,
+resumably, on any executor; `paper-scale` is the paper's 20 years of MPC data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+import sys
+from typing import Any
+
+import yaml
+
+from greenhouse_ros.errors import ConfigError, require
+from greenhouse_ros.learning.dataset import plan_scenarios, Scenario
+
+PLAN_DIRS = (Path(__file__).resolve().parents[2] / 'config' / 'datasets',   # source tree
+             Path(sys.prefix) / 'share' / 'greenhouse_ros' / 'config' / 'datasets')
+PLANS = ('paper-scale',)
+"""The plans shipped with the package."""
+PAPER_SAMPLES = 701_200
+"""The paper's training data: 20 years of MPC closed loops at 15 min (SPEC §4)."""
+
+
+@dataclass(frozen=True)
+class DatasetPlan:
+    """What one `dataset` run generates (the fields are its command-line options)."""
+
+    weather: tuple[str, ...]
+    days: float = 40.0
+    seed: int = 0
+    perturbation: float = 0.05
+    excitation: int = 0
+    step_responses: int = 0
+    step_horizon: int = 24
+    no_variation: bool = False
+    name: str = ''
+    description: str = ''
+
+    def __post_init__(self) -> None:
+        require(len(self.weather) > 0, 'weather', list(self.weather), 'at least one source')
+        require(self.days > 0, 'days', self.days, '> 0')
+        require(self.excitation >= 0, 'excitation', self.excitation, '>= 0')
+        require(self.step_responses >= 0, 'step_responses', self.step_responses, '>= 0')
+
+    def scenarios(self) -> list[Scenario]:
+        return plan_scenarios(list(self.weather), days=self.days, seed=self.seed,
+                              perturbation=self.perturbation, vary=not self.no_variation,
+                              excitation=self.excitation)
+
+
+OPTIONS = tuple(f.name for f in fields(DatasetPlan) if f.name not in ('name', 'description'))
+
+
+def plan_path(name: str) -> Path:
+    if Path(name).is_file():
+        return Path(name)
+    for folder in PLAN_DIRS:
+        if (folder / f'{name}.yaml').is_file():
+            return folder / f'{name}.yaml'
+    raise ConfigError(f'plan={name!r}: neither a file nor one of {", ".join(PLANS)}')
+
+
+def load_plan(name: str) -> DatasetPlan:
+    """A plan by name (config/datasets) or file; unknown keys are refused, naming them."""
+    path = plan_path(name)
+    data = yaml.safe_load(path.read_text())
+    if not isinstance(data, dict):
+        raise ConfigError(f'{path}: expected a mapping with at least `weather`')
+    known = set(OPTIONS) | {'description'}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ConfigError(f'{path}: unknown key {unknown[0]!r}; expected {sorted(known)}')
+    if 'weather' not in data:
+        raise ConfigError(f"{path}: missing key 'weather'")
+    weather = data['weather']
+    if isinstance(weather, str):
+        weather = [weather]
+    values: dict[str, Any] = {**data, 'weather': tuple(str(w) for w in weather)}
+    return DatasetPlan(name=path.stem, **values)
+
+
+def plan_from_options(plan_name: str | None, given: dict[str, Any]) -> DatasetPlan:
+    """The plan of a `dataset` command: a named plan, or the options alone. An option given
+    beside a plan is refused, naming it: two answers to one setting are never merged."""
+    given = {k: v for k, v in given.items() if v is not None}
+    if plan_name is None:
+        if 'weather' not in given:
+            raise ConfigError('dataset: give --weather (the sources) or --plan (a named plan)')
+        return DatasetPlan(**{**given, 'weather': tuple(given['weather'])})
+    clash = sorted(given)
+    if clash:
+        options = ', '.join('--' + k.replace('_', '-') for k in clash)
+        raise ConfigError(f'plan={plan_name!r} sets {options} already; drop them or the plan')
+    return load_plan(plan_name)
