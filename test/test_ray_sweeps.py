@@ -91,7 +91,7 @@ def test_dataset_on_a_local_ray_instance_writes_the_local_executors_files(local_
 
 def test_crossval_on_a_cluster_gives_the_local_rows(cluster, local_dataset, tmp_path):
     args = ['crossval', '--data', str(local_dataset), '--window', '4', '--batch', '16',
-            '--folds', '2', '--epochs', '1']
+            '--folds', '2', '--epochs', '1', '--learning-curve']
     run(*args, '--out', str(tmp_path / 'local'))
     result = run(*args, '--out', str(tmp_path / 'ray'), '--executor', 'ray', '--address',
                  cluster)
@@ -103,6 +103,10 @@ def test_crossval_on_a_cluster_gives_the_local_rows(cluster, local_dataset, tmp_
         return sorted(({k: v for k, v in r.items() if k != 'seconds'} for r in found),
                       key=lambda r: (r['arch'], r['fold']))
     assert rows(tmp_path / 'ray') == rows(tmp_path / 'local') and len(rows(tmp_path / 'ray')) == 4
+    curve = (tmp_path / 'ray' / 'figure4_learning_curve.csv').read_text()
+    assert curve == (tmp_path / 'local' / 'figure4_learning_curve.csv').read_text()
+    assert len(curve.splitlines()) == 1 + 2 * 7   # GRU and LSTM at seven shares of the data
+    assert (tmp_path / 'ray' / 'figure4_learning_curve.png').stat().st_size > 10_000
 
 
 def test_bench_table_on_a_cluster_scores_as_in_this_process(cluster, tmp_path):

@@ -38,6 +38,7 @@ def main(args: argparse.Namespace) -> int:
     folds = args.fold if args.fold is not None else list(range(args.folds))
     cells = grid(args.arch, args.window, args.batch, folds)
     config = training_config(args)
+    executor = executor_config(args)
     from tqdm import tqdm
     with tqdm(total=len(cells), unit='cell', file=sys.stderr,
               mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
@@ -48,7 +49,7 @@ def main(args: argparse.Namespace) -> int:
                                 f'fold {row["fold"]}: RMSE {row["rmse"]:.4f}')
             bar.update(1)
         rows = cross_validate(args.data, cells, args.out, config, folds=args.folds,
-                              executor=executor_config(args), residual=args.residual,
+                              executor=executor, residual=args.residual,
                               max_test_windows=args.max_test_windows, progress=progress)
     rows = [r for r in rows if (r['arch'], r['window'], r['batch'], r['fold'])
             in {c.key for c in cells}]
@@ -64,6 +65,6 @@ def main(args: argparse.Namespace) -> int:
         learning_curve(args.data, pairs, batch, config,
                        [0.05, 0.15, 0.3, 0.45, 0.6, 0.75, 0.95],
                        args.out / 'figure4_learning_curve.png', residual=args.residual,
-                       progress=lambda text: print(text, file=sys.stderr))
+                       executor=executor, progress=lambda text: print(text, file=sys.stderr))
     print(f'\nwrote table3.md, table4.md and the figures to {args.out}/', file=sys.stderr)
     return 0

@@ -203,33 +203,50 @@ def box_plots(rows: list[Row], path: Path) -> Path:
     return path
 
 
+def _curve_unit(args: tuple[str, int, int, float, TrainConfig, int, int, bool],
+                episodes: list[Episode]) -> float:
+    """A sweep unit: one point of the learning curve, its test RMSE."""
+    import torch
+    torch.set_num_threads(1)
+    arch, window, batch, fraction, config, fold, folds, residual = args
+    split = fold_split(episodes, window, fold, folds)
+    n = max(1, int(round(fraction * len(split.train))))
+    # The first n windows: the data a grower would have after that share of the time.
+    predictor, _ = train(episodes, split.train[:n],
+                         Architecture(arch=arch, window=window, residual=residual),
+                         replace(config, batch=batch, max_train_windows=0))
+    return evaluate(predictor, episodes, split.test).rmse_scaled
+
+
 def learning_curve(data: str | Path, arch_windows: list[tuple[str, int]], batch: int,
                    config: TrainConfig, fractions: Iterable[float], path: Path, *, fold: int = 0,
                    folds: int = 10, residual: bool = True,
+                   executor: ExecutorConfig | None = None,
                    progress: Callable[[str], None] | None = None) -> Path:
-    """Figure 4: test RMSE against the fraction of the fold's training windows used."""
+    """Figure 4: test RMSE against the fraction of the fold's training windows used; each
+    point a unit of `executor` (default: this process)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     episodes = load_dataset(data)
+    fractions = list(fractions)
+    units = [Unit(f'curve {arch}{window} {100 * fraction:.0f} %',
+                  (arch, window, batch, fraction, config, fold, folds, residual))
+             for arch, window in arch_windows for fraction in fractions]
+    rmse: dict[tuple[str, int, float], float] = {}
+    for unit, value in run_units(_curve_unit, units, executor or ExecutorConfig(),
+                                 shared=episodes):
+        arch, window, _, fraction = unit.args[:4]
+        rmse[(arch, window, fraction)] = value
+        if progress is not None:
+            progress(f'{unit.name[6:]}: RMSE {value:.4f}')
     fig, ax = plt.subplots(figsize=(7, 4.5))
     rows = []
     for arch, window in arch_windows:
-        split = fold_split(episodes, window, fold, folds)
-        xs, ys = [], []
-        for fraction in fractions:
-            n = max(1, int(round(fraction * len(split.train))))
-            # The first n windows: the data a grower would have after that share of the time.
-            predictor, _ = train(episodes, split.train[:n],
-                                 Architecture(arch=arch, window=window, residual=residual),
-                                 replace(config, batch=batch, max_train_windows=0))
-            rmse = evaluate(predictor, episodes, split.test).rmse_scaled
-            xs.append(100 * fraction)
-            ys.append(rmse)
-            rows.append((arch, window, fraction, rmse))
-            if progress is not None:
-                progress(f'{arch}{window} {100 * fraction:.0f} %: RMSE {rmse:.4f}')
-        ax.plot(xs, ys, marker='o', label=f'{arch.upper()} (WS {window}, BS {batch})')
+        ys = [rmse[(arch, window, fraction)] for fraction in fractions]
+        rows += [(arch, window, fraction, y) for fraction, y in zip(fractions, ys)]
+        ax.plot([100 * f for f in fractions], ys, marker='o',
+                label=f'{arch.upper()} (WS {window}, BS {batch})')
     ax.set_xlabel('training data used [%]')
     ax.set_ylabel('test RMSE (scaled outputs)')
     ax.set_title(f'Learning curve (fold {fold})')
