@@ -77,6 +77,16 @@ def _cell_unit(args: tuple[Cell, TrainConfig, int, bool, int], episodes: list[Ep
     return run_cell(cell, episodes, config, folds, residual, max_test_windows)
 
 
+def _drop_partial_row(path: Path) -> None:
+    """A run killed while appending leaves a last line without its newline: that cell is not
+    done, so its half row goes and the cell runs again."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b'\n'):
+        path.write_bytes(data[:data.rfind(b'\n') + 1])
+
+
 def read_results(path: Path) -> list[Row]:
     if not path.exists():
         return []
@@ -103,6 +113,7 @@ def cross_validate(data: str | Path, cells: list[Cell], out: str | Path, config:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / 'results.csv'
+    _drop_partial_row(path)
     done = {(r['arch'], r['window'], r['batch'], r['fold']) for r in read_results(path)}
     todo = [c for c in cells if c.key not in done]
     if not todo:

@@ -87,6 +87,11 @@ def test_crossval_writes_tables_and_figures_and_resumes(tiny_dataset, tmp_path):
     assert (out / 'results.csv').read_text().splitlines() == lines
     for name in ('table3.md', 'table4.md', 'figure3_boxplots.png'):
         assert (out / name).exists(), name
+    # Killed while appending a row: the half row goes, and only that cell runs again.
+    (out / 'results.csv').write_text('\n'.join(lines[:-1]) + '\n' + lines[-1][:20])
+    run(*args)
+    again = (out / 'results.csv').read_text().splitlines()
+    assert again[:-1] == lines[:-1] and again[-1].split(',')[:4] == lines[-1].split(',')[:4]
 
 
 def test_ctrl_c_stops_a_parallel_generation_cleanly_and_it_resumes(tmp_path, sigint_default):
