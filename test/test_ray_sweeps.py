@@ -12,8 +12,7 @@ import time
 
 import numpy as np
 import pytest
-
-pytest.importorskip('ray', reason='Ray is installed by tools/install.sh --test')
+import ray   # installed by tools/install.sh --test: these tests run, never skip, in CI
 
 BIN = Path(sys.executable).parent
 EXE = shutil.which('greenhouse-ros', path=str(BIN))
@@ -143,7 +142,6 @@ def test_ctrl_c_cancels_the_clusters_episodes_and_the_dataset_resumes(cluster, t
     assert time.monotonic() - t0 < 20, 'the driver must stop at once'
     kept = {p.name for p in episodes.glob('*.npz')}
     assert kept and len(kept) < 6 and not any('partial' in name for name in kept)
-    import ray
     ray.init(address=cluster, logging_level='ERROR')
     try:   # the cancelled episodes give their CPUs back: nothing runs on for a dead driver
         deadline = time.monotonic() + 30

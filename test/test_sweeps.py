@@ -81,7 +81,7 @@ def test_an_interrupt_a_solver_swallowed_drops_that_units_result():
 
 @pytest.fixture(scope='module')
 def ray_cluster():
-    ray = pytest.importorskip('ray', reason='Ray is installed by tools/install.sh --test')
+    import ray   # installed by tools/install.sh --test
     from greenhouse_ros.sweeps import connect_ray
     connect_ray(ExecutorConfig(kind='ray', jobs=2))
     yield ray
@@ -144,3 +144,10 @@ def test_stopping_a_ray_sweep_cancels_the_clusters_tasks(ray_cluster, tmp_path):
         assert time.monotonic() < deadline, 'cancelled tasks still hold the CPUs'
         time.sleep(0.2)
     assert not list(tmp_path.glob('*.finished'))
+
+
+def test_ray_missing_says_how_to_install_it(monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, 'ray', None)   # import ray now raises ImportError
+    with pytest.raises(ConfigError, match='tools/install.sh --ray'):
+        list(run_units(square_plus, UNITS, ExecutorConfig(kind='ray')))
