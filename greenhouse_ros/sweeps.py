@@ -32,6 +32,7 @@ import os
 from pathlib import Path
 import signal
 import sys
+import threading
 from typing import Any, Callable, Generic, Iterable, Iterator, TypeVar
 
 from greenhouse_ros.errors import ConfigError, GreenhouseError, require
@@ -216,10 +217,17 @@ def connect_ray(config: ExecutorConfig) -> tuple[Any, bool]:
     if address is None:   # 'local': a new instance, even where another runs on this machine
         options.update(include_dashboard=False,
                        num_cpus=config.jobs if config.jobs > 1 else os.cpu_count())
+    in_main = threading.current_thread() is threading.main_thread()
+    sigterm = signal.getsignal(signal.SIGTERM) if in_main else None
     try:
         ray.init(address=address or 'local', **options)
     except ConnectionError as error:
         raise ConfigError(f'address={address!r}: no Ray cluster there ({error})') from None
+    finally:
+        # ray.init replaces the SIGTERM handler with its own exit, which would skip cancelling
+        # the tasks; SIGTERM stays what the CLI made it (an interrupt: cancel, exit 143).
+        if in_main and sigterm is not None:
+            signal.signal(signal.SIGTERM, sigterm)
     resources = ray.cluster_resources()
     print(f'ray: {address or "local instance"}, {resources.get("CPU", 0):g} CPUs, '
           f'{resources.get("GPU", 0):g} GPUs', file=sys.stderr)

@@ -124,8 +124,11 @@ def test_bench_table_on_a_cluster_scores_as_in_this_process(cluster, tmp_path):
         'oracle', 'mpc24', 'rule', 'gru6']
 
 
-def test_ctrl_c_cancels_the_clusters_episodes_and_the_dataset_resumes(cluster, tmp_path,
-                                                                      sigint_default):
+@pytest.mark.parametrize('signum, status', [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
+                         ids=['ctrl-c', 'sigterm'])
+def test_a_stop_cancels_the_clusters_episodes_and_the_dataset_resumes(cluster, tmp_path,
+                                                                      sigint_default, signum,
+                                                                      status):
     out = tmp_path / 'data'
     args = [EXE, 'dataset', '--weather', 'synthetic', '--days', '1', '--limit', '6', '--out',
             str(out), '--executor', 'ray', '--address', cluster]
@@ -135,10 +138,10 @@ def test_ctrl_c_cancels_the_clusters_episodes_and_the_dataset_resumes(cluster, t
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and not list(episodes.glob('*[0-9].npz')):
         time.sleep(0.2)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(signum)
     t0 = time.monotonic()
     _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
+    assert process.returncode == status, stderr
     assert time.monotonic() - t0 < 20, 'the driver must stop at once'
     kept = {p.name for p in episodes.glob('*.npz')}
     assert kept and len(kept) < 6 and not any('partial' in name for name in kept)

@@ -40,7 +40,14 @@ class Terminated(KeyboardInterrupt):
     stop, the graph's nodes stopped and the bag finalised, then exit status 143."""
 
 
+_received_sigterm = False
+"""Set by SIGTERM: a library that catches the interrupt and raises a plain KeyboardInterrupt
+(Ray's wait does) must not turn a termination into an interrupt."""
+
+
 def _terminate(signum: int, frame: FrameType | None) -> None:
+    global _received_sigterm
+    _received_sigterm = True
     raise Terminated
 
 
@@ -48,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     module, _ = SUBCOMMANDS[args.command]
+    global _received_sigterm
+    _received_sigterm = False
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return module.main(args)
@@ -57,10 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     except (GreenhouseError, FileNotFoundError) as error:
         print(f'greenhouse-ros {args.command}: error: {error}', file=sys.stderr)
         return 2
-    except Terminated:
-        print(f'greenhouse-ros {args.command}: terminated', file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
+        if isinstance(stop, Terminated) or _received_sigterm:
+            print(f'greenhouse-ros {args.command}: terminated', file=sys.stderr)
+            return 143
         print(f'greenhouse-ros {args.command}: interrupted', file=sys.stderr)
         return 130
     finally:
