@@ -15,7 +15,8 @@ ray: each unit is a Ray task with declared resources (CPUs, GPUs) on the cluster
 (default: $RAY_ADDRESS; neither: a local instance of `jobs` CPUs). This package's code travels
 with the tasks (a runtime_env `py_modules`), so the workers run the driver's version; the
 cluster's nodes need its dependencies installed (requirements.txt). A task that raises or whose
-worker dies is retried `retries` times by Ray. Ctrl-C cancels every unfinished task.
+worker dies is retried `retries` times by Ray. Ctrl-C ends the driver's Ray job, which stops
+every unfinished task on the cluster (and disconnects this process from it).
 
 Either way a unit that still fails does not stop the others: their results land, and once the
 sweep is over `SweepError` names every failed unit with its error.
@@ -31,6 +32,7 @@ import multiprocessing
 import os
 from pathlib import Path
 import signal
+import socket
 import sys
 import threading
 from typing import Any, Callable, Generic, Iterable, Iterator, TypeVar
@@ -102,7 +104,7 @@ def run_units(func: Callable[[A, Any], R], units: Iterable[Unit[A]], config: Exe
     """
     units = list(units)
     names = [unit.name for unit in units]
-    if len(set(names)) != len(names):   # results are matched to units by name in messages
+    if len(set(names)) != len(names):   # a report that names a failed unit must name one
         twice = sorted({name for name in names if names.count(name) > 1})
         raise ConfigError(f'units: names {twice} occur twice; each unit needs its own')
     failures: list[tuple[str, str]] = []
@@ -217,6 +219,8 @@ def connect_ray(config: ExecutorConfig) -> tuple[Any, bool]:
     if address is None:   # 'local': a new instance, even where another runs on this machine
         options.update(include_dashboard=False,
                        num_cpus=config.jobs if config.jobs > 1 else os.cpu_count())
+    if address is not None:
+        _probe(address)
     in_main = threading.current_thread() is threading.main_thread()
     sigterm = signal.getsignal(signal.SIGTERM) if in_main else None
     try:
@@ -232,6 +236,19 @@ def connect_ray(config: ExecutorConfig) -> tuple[Any, bool]:
     print(f'ray: {address or "local instance"}, {resources.get("CPU", 0):g} CPUs, '
           f'{resources.get("GPU", 0):g} GPUs', file=sys.stderr)
     return ray, address is None
+
+
+def _probe(address: str, timeout_s: float = 5.0) -> None:
+    """Refuse an address where nothing listens: ray.init retries a dead one for minutes."""
+    host, sep, port = address.removeprefix('ray://').rpartition(':')
+    if not sep or not port.isdigit():   # 'auto' and the like: Ray's own lookup
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as error:
+        raise ConfigError(f'address={address!r}: no Ray cluster answers there ({error}); start '
+                          'one with `ray start --head` or leave --address out for a local '
+                          'instance') from None
 
 
 @contextmanager
@@ -271,8 +288,11 @@ def _run_ray(func: Callable[[A, Any], R], units: list[Unit[A]], config: Executor
                 continue
             yield unit, result
     except BaseException:
-        for ref in pending:   # Ctrl-C, or the caller stopped: nothing may run on for us
-            ray.cancel(ref, force=True)
+        # Ctrl-C, or the caller stopped: nothing may run on for us. Ending the driver's Ray job
+        # stops all its tasks on the cluster; ray.cancel(force=True) would too, but a task that
+        # finishes as it is cancelled trips a fatal check in Ray 2.61's task manager, and the
+        # driver dies with status 1 (seen in 3 of 15 stops).
+        ray.shutdown()
         raise
     finally:
         if started:

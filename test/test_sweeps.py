@@ -127,7 +127,7 @@ def test_ray_retries_a_raising_unit_and_a_dead_worker_then_names_what_still_fail
     assert attempts == {'fine': 1, 'raise-once': 2, 'die-once': 2, 'always': 2}
 
 
-def test_stopping_a_ray_sweep_cancels_the_clusters_tasks(ray_cluster, tmp_path):
+def test_stopping_a_ray_sweep_ends_its_job_so_no_task_runs_on(ray_cluster, tmp_path):
     def slow(x, shared):
         if x == 0:
             return x
@@ -135,14 +135,12 @@ def test_stopping_a_ray_sweep_cancels_the_clusters_tasks(ray_cluster, tmp_path):
         (tmp_path / f'{x}.finished').write_text('')
         return x
 
-    total = ray_cluster.cluster_resources()['CPU']
     with pytest.raises(KeyboardInterrupt):
         for _ in run_units(slow, UNITS[:4], ExecutorConfig(kind='ray')):
             raise KeyboardInterrupt   # Ctrl-C after the first result
-    deadline = time.monotonic() + 30
-    while ray_cluster.available_resources().get('CPU', 0) < total:
-        assert time.monotonic() < deadline, 'cancelled tasks still hold the CPUs'
-        time.sleep(0.2)
+    # The driver left the cluster, which stops its job's tasks (that the cluster's CPUs are
+    # free again is checked with a cluster that outlives the driver: test_ray_sweeps.py).
+    assert not ray_cluster.is_initialized()
     assert not list(tmp_path.glob('*.finished'))
 
 
@@ -151,3 +149,10 @@ def test_ray_missing_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, 'ray', None)   # import ray now raises ImportError
     with pytest.raises(ConfigError, match='tools/install.sh --ray'):
         list(run_units(square_plus, UNITS, ExecutorConfig(kind='ray')))
+
+
+def test_an_address_where_no_cluster_answers_is_refused_at_once():
+    from greenhouse_ros.sweeps import _probe   # ray.init alone retries it for minutes
+    with pytest.raises(ConfigError, match="address='ray://127.0.0.1:1': no Ray cluster answers"):
+        _probe('ray://127.0.0.1:1')
+    _probe('auto')   # Ray's own lookup: nothing to probe
