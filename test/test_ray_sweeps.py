@@ -95,6 +95,7 @@ def test_crossval_on_a_cluster_gives_the_local_rows(cluster, local_dataset, tmp_
     result = run(*args, '--out', str(tmp_path / 'ray'), '--executor', 'ray', '--address',
                  cluster)
     assert f'ray: {cluster}, 2 CPUs' in result.stderr and 'Table 3' in result.stdout
+    assert result.stderr.count('ray: ') == 1   # one connection for the cells and the curve
 
     def rows(folder):
         from greenhouse_ros.learning.cross_validation import read_results

@@ -12,6 +12,7 @@ from greenhouse_ros.cli.train import add_training_arguments, training_config
 from greenhouse_ros.learning.cross_validation import (best, box_plots, cross_validate, grid,
                                                       learning_curve, PAPER_GRID, table3,
                                                       table4)
+from greenhouse_ros.sweeps import ExecutorConfig, session
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,10 +36,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    executor = executor_config(args)
+    with session(executor):   # one Ray connection for the cells and the learning curve
+        return _cross_validate(args, executor)
+
+
+def _cross_validate(args: argparse.Namespace, executor: ExecutorConfig) -> int:
     folds = args.fold if args.fold is not None else list(range(args.folds))
     cells = grid(args.arch, args.window, args.batch, folds)
     config = training_config(args)
-    executor = executor_config(args)
     from tqdm import tqdm
     with tqdm(total=len(cells), unit='cell', file=sys.stderr,
               mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:

@@ -501,10 +501,10 @@ def _steps_path(folder: Path, episode_id: str) -> Path:
     return folder / 'episodes' / f'{episode_id}.steps.npz'
 
 
-def _step_response_unit(args: tuple[Episode, StepResponseConfig, int],
+def _step_response_unit(args: tuple[str, Episode, StepResponseConfig, int],
                         shared: object) -> StepResponses:
     """A sweep unit: one episode's branches."""
-    episode, config, seed = args
+    _, episode, config, seed = args
     return step_responses(episode, config, seed)
 
 
@@ -533,16 +533,17 @@ def generate_step_responses(folder: str | Path, config: StepResponseConfig = Ste
         with np.load(source) as data:
             episode = Episode(d=data['d'], u=data['u'], y=data['y'])
         seed = int(np.random.SeedSequence([config.seed, index]).generate_state(1)[0])
-        units.append(Unit(episode_id, (episode, config, seed)))
+        units.append(Unit(f'step responses {episode_id}', (episode_id, episode, config, seed)))
     done = []
     for unit, branches in run_units(_step_response_unit, units, executor or ExecutorConfig()):
-        target = _steps_path(folder, unit.name)
+        episode_id = unit.args[0]
+        target = _steps_path(folder, episode_id)
         partial = target.with_suffix('.partial.npz')
         np.savez_compressed(partial, **asdict(branches))
         os.replace(partial, target)   # atomic, as the episodes
-        done.append(unit.name)
+        done.append(episode_id)
         if progress:
-            progress(unit.name)
+            progress(episode_id)
     return done
 
 
