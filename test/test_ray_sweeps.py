@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 import ray   # installed by tools/install.sh --test: these tests run, never skip, in CI
 
+pytestmark = pytest.mark.slow   # about three minutes of CLI runs; CI runs them with the rest
+
 BIN = Path(sys.executable).parent
 EXE = shutil.which('greenhouse-ros', path=str(BIN))
 RAY = shutil.which('ray', path=str(BIN))
