@@ -8,17 +8,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-import sys
 
-import yaml
 
-from greenhouse_ros.errors import ConfigError, require
+from greenhouse_ros.config_files import named_file, read_mapping
+from greenhouse_ros.errors import require
 from greenhouse_ros.graph_config import parse_start
 from greenhouse_ros.weather import Weather
 from greenhouse_ros.wiring import make_weather
 
-SCENARIO_DIRS = (Path(__file__).resolve().parents[1] / 'config' / 'scenarios',   # source tree
-                 Path(sys.prefix) / 'share' / 'greenhouse_ros' / 'config' / 'scenarios')
 SCENARIOS = ('paper-week', 'season-40', 'synthetic-40', 'bleiswijk-autumn', 'synthetic')
 """The scenarios shipped with the package (README, "Neural MPC")."""
 
@@ -43,26 +40,13 @@ class ScenarioConfig:
 
 def scenario_path(name: str) -> Path:
     """The file of a scenario name, or the path itself if it is a file."""
-    if Path(name).is_file():
-        return Path(name)
-    for folder in SCENARIO_DIRS:
-        if (folder / f'{name}.yaml').is_file():
-            return folder / f'{name}.yaml'
-    raise ConfigError(f'scenario={name!r}: neither a file nor one of {", ".join(SCENARIOS)}')
+    return named_file(name, 'scenarios', 'scenario', SCENARIOS)
 
 
 def load_scenario(name: str) -> ScenarioConfig:
     path = scenario_path(name)
-    data = yaml.safe_load(path.read_text())
-    if not isinstance(data, dict):
-        raise ConfigError(f'{path}: expected a mapping of weather, start, days')
-    known = {'weather', 'start', 'days', 'seed', 'description'}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ConfigError(f'{path}: unknown key {unknown[0]!r}; expected {sorted(known)}')
-    missing = sorted({'weather', 'start', 'days'} - set(data))
-    if missing:
-        raise ConfigError(f'{path}: missing key {missing[0]!r}')
+    data = read_mapping(path, {'weather', 'start', 'days', 'seed', 'description'},
+                        required=('weather', 'start', 'days'))
     return ScenarioConfig(name=path.stem, weather=str(data['weather']),
                           start=str(data['start']), days=float(data['days']),
                           seed=int(data.get('seed', 0)),

@@ -6,8 +6,8 @@ import subprocess
 import sys
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'greenhouse_ros'
-PIPELINE = ['errors', 'interrupt', 'sweeps', 'plant', 'weather', 'control', 'diagnostics',
-            'closed_loop', 'learning', 'scores', 'bag']
+PIPELINE = ['errors', 'config_files', 'interrupt', 'sweeps', 'plant', 'weather', 'control',
+            'diagnostics', 'closed_loop', 'learning', 'scores', 'bag']
 
 
 def test_core_does_not_import_rclpy():

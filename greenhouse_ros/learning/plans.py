@@ -10,16 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from pathlib import Path
-import sys
 from typing import Any
 
-import yaml
-
+from greenhouse_ros.config_files import named_file, read_mapping
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.learning.dataset import plan_scenarios, Scenario
 
-PLAN_DIRS = (Path(__file__).resolve().parents[2] / 'config' / 'datasets',   # source tree
-             Path(sys.prefix) / 'share' / 'greenhouse_ros' / 'config' / 'datasets')
 PLANS = ('paper-scale',)
 """The plans shipped with the package."""
 PAPER_SAMPLES = 701_200
@@ -57,26 +53,13 @@ OPTIONS = tuple(f.name for f in fields(DatasetPlan) if f.name not in ('name', 'd
 
 
 def plan_path(name: str) -> Path:
-    if Path(name).is_file():
-        return Path(name)
-    for folder in PLAN_DIRS:
-        if (folder / f'{name}.yaml').is_file():
-            return folder / f'{name}.yaml'
-    raise ConfigError(f'plan={name!r}: neither a file nor one of {", ".join(PLANS)}')
+    return named_file(name, 'datasets', 'plan', PLANS)
 
 
 def load_plan(name: str) -> DatasetPlan:
     """A plan by name (config/datasets) or file; unknown keys are refused, naming them."""
     path = plan_path(name)
-    data = yaml.safe_load(path.read_text())
-    if not isinstance(data, dict):
-        raise ConfigError(f'{path}: expected a mapping with at least `weather`')
-    known = set(OPTIONS) | {'description'}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ConfigError(f'{path}: unknown key {unknown[0]!r}; expected {sorted(known)}')
-    if 'weather' not in data:
-        raise ConfigError(f"{path}: missing key 'weather'")
+    data = read_mapping(path, set(OPTIONS) | {'description'}, required=('weather',))
     weather = data['weather']
     if isinstance(weather, str):
         weather = [weather]
