@@ -17,6 +17,7 @@ the fixed set-up of a cell, so the price errs high.
 """
 
 import argparse
+from dataclasses import replace
 import time
 
 import numpy as np
@@ -31,7 +32,6 @@ from greenhouse_ros.learning.train import evaluate, fold_split, train, TrainConf
 
 def episode_rates(days: float) -> dict[str, float]:
     """Steps per core-second of an MPC and an excitation episode on synthetic weather."""
-    from dataclasses import replace
     plan = load_plan('paper-scale')
     first = {s.policy: s for s in replace(plan, weather=('synthetic:1',)).scenarios()}
     rates = {}
@@ -45,7 +45,6 @@ def episode_rates(days: float) -> dict[str, float]:
 
 def cell_costs(windows: int, device: str) -> list[dict[str, float]]:
     """Seconds per window and epoch of training, and per window of scoring, per configuration."""
-    from dataclasses import replace
     plan = load_plan('paper-scale')
     scenario = next(s for s in replace(plan, weather=('synthetic:2',)).scenarios()
                     if s.policy == 'excitation')

@@ -68,13 +68,12 @@ def main(args: argparse.Namespace) -> int:
     print(f'{len(scenarios)} episodes planned, {todo} to generate in {executor.describe()}',
           file=sys.stderr)
     with session(executor):
-        return _generate(args, plan, scenarios, todo, executor)
+        return _generate(args, plan, scenarios, todo, steps, executor)
 
 
 def _generate(args: argparse.Namespace, plan: DatasetPlan, scenarios: list[Scenario], todo: int,
-              executor: ExecutorConfig) -> int:
+              steps: int, executor: ExecutorConfig) -> int:
     from tqdm import tqdm
-    steps = int(round(plan.days * 96))
     existing = args.out / 'episodes'
     t0 = time.perf_counter()
     with tqdm(total=todo, unit='episode', file=sys.stderr,
