@@ -5,8 +5,10 @@ Usage: python bench/bench_neural_settings.py --controller gru --horizon 24 --sce
 `--controller van_henten` runs the same solver settings with the van Henten model inside: the
 neural MPC's ceiling with a perfect model (what its solver and back-off alone cost).
 Each SETTING is '-' (the defaults, NEURAL_MPC) or comma-separated key=value pairs of
-MPCConfig fields, plus night_low, day_low and rh_max for the backed-off bounds, e.g.
-'move_weight=10' or 'night_low=10,day_low=15,rh_max=85' (no back-off). Prints one line of
+MPCConfig fields, plus night_low, day_low and rh_max for the planned bounds, and
+tighten_temp=FIRST:LAST, tighten_rh=FIRST:LAST and tighten_profile=sqrt|linear for the margins
+along the horizon (BoundTightening), e.g. 'move_weight=10' or
+'tighten_temp=0:0,tighten_rh=0:0' (no back-off). Prints one line of
 scores per setting, with the fallback share (a failed solve, e.g. a real-time iteration that
 took no step, counts there). The README's back-off and move_weight tables come from it.
 """
@@ -20,7 +22,7 @@ from greenhouse_ros.scenarios import load_scenario
 from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_controller, NEURAL_MPC
 
-BOUND_KEYS = ('night_low', 'day_low', 'rh_max')
+BOUND_KEYS = ('night_low', 'day_low', 'rh_max', 'tighten_temp', 'tighten_rh', 'tighten_profile')
 
 
 def config_from(setting: str) -> MPCConfig:
@@ -33,12 +35,24 @@ def config_from(setting: str) -> MPCConfig:
                                       b.night_temp_c[1]),
                      day_temp_c=(float(pairs.pop('day_low', b.day_temp_c[0])), b.day_temp_c[1]),
                      rh_max_pct=float(pairs.pop('rh_max', b.rh_max_pct)))
+    t = NEURAL_MPC.tightening
+
+    def first_last(key: str, default: tuple[float, float]) -> tuple[float, float]:
+        if key not in pairs:
+            return default
+        first, last = (float(v) for v in pairs.pop(key).split(':'))
+        return first, last
+
+    tightening = replace(t, temp_c=first_last('tighten_temp', t.temp_c),
+                         rh_pct=first_last('tighten_rh', t.rh_pct),
+                         profile=pairs.pop('tighten_profile', t.profile))
     types = {f.name: type(getattr(NEURAL_MPC, f.name)) for f in fields(MPCConfig)}
     unknown = sorted(set(pairs) - set(types))
     if unknown:
         raise SystemExit(f'setting {setting!r}: unknown {unknown}; expected MPCConfig fields '
                          f'or {", ".join(BOUND_KEYS)}')
-    return replace(NEURAL_MPC, bounds=bounds, **{k: types[k](v) for k, v in pairs.items()})
+    return replace(NEURAL_MPC, bounds=bounds, tightening=tightening,
+                   **{k: types[k](v) for k, v in pairs.items()})
 
 
 def main() -> None:

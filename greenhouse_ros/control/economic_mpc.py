@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from greenhouse_ros.control.base import ControlStatus, Measurement
 from greenhouse_ros.control.codegen import compiled
-from greenhouse_ros.control.constraints import InputLimits, OutputBounds
+from greenhouse_ros.control.constraints import BoundTightening, InputLimits, OutputBounds
 from greenhouse_ros.control.prediction import History, PredictionModel
 from greenhouse_ros.control.rti import NLPFunctions, RealTimeIteration
 from greenhouse_ros.errors import require
@@ -103,6 +103,9 @@ class MPCConfig:
     """Quadratic penalty per squared unit of range-normalised violation per step."""
     limits: InputLimits = field(default_factory=InputLimits)
     bounds: OutputBounds = field(default_factory=OutputBounds)
+    tightening: BoundTightening = field(default_factory=BoundTightening)
+    """Margins inside the temperature minimum and RH maximum along the horizon (none by
+    default: the van Henten MPC plans with the true model)."""
     shooting: str = 'multiple'
     """'multiple' (model states are decision variables) or 'single' (states eliminated)."""
     expand: bool = True
@@ -196,6 +199,13 @@ class MPCConfig:
                 self.qp_feasibility_tolerance, '>= 1e-10')
         require(isinstance(self.parallel_threads, int) and self.parallel_threads >= 1,
                 'parallel_threads', self.parallel_threads, 'an integer >= 1')
+        b = self.bounds
+        span = min(b.night_temp_c[1] - b.night_temp_c[0], b.day_temp_c[1] - b.day_temp_c[0])
+        require(max(self.tightening.temp_c) < span, 'tightening.temp_c', self.tightening.temp_c,
+                f'margins below the narrowest temperature band ({span:g} °C)')
+        require(max(self.tightening.rh_pct) < b.rh_max_pct - b.rh_min_pct, 'tightening.rh_pct',
+                self.tightening.rh_pct,
+                f'margins below the RH band ({b.rh_max_pct - b.rh_min_pct:g} % RH)')
 
 
 class EconomicMPC:
@@ -484,9 +494,10 @@ class EconomicMPC:
         move_high[:, 0] += w_prev
         # Soft bounds on y(k+1..k+N), day or night by the forecast radiation at that step.
         tmin, tmax = c.bounds.temperature(np.r_[d_fc[1:, 0], d_fc[-1:, 0]])
-        limits = {'co2_high': np.full(n, c.bounds.co2_max_ppm), 'temp_low': tmin,
+        temp_margin, rh_margin = c.tightening.margins(n)
+        limits = {'co2_high': np.full(n, c.bounds.co2_max_ppm), 'temp_low': tmin + temp_margin,
                   'temp_high': tmax, 'rh_low': np.full(n, c.bounds.rh_min_pct),
-                  'rh_high': np.full(n, c.bounds.rh_max_pct)}
+                  'rh_high': c.bounds.rh_max_pct - rh_margin}
         soft_high = np.array([sense * limits[name] / rng for name, _, sense, rng in _SOFT_ROWS])
         lbg = np.r_[move_low.T.ravel(), np.zeros(nz_total), np.full(_NS * n, -np.inf)]
         ubg = np.r_[move_high.T.ravel(), np.zeros(nz_total), soft_high.T.ravel()]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from greenhouse_ros.control import InputLimits, OutputBounds
+from greenhouse_ros.control import BoundTightening, InputLimits, OutputBounds
 from greenhouse_ros.errors import ConfigError
 
 LIMITS = InputLimits()
@@ -32,6 +32,19 @@ def test_admissible_detects_each_violation():
     assert LIMITS.admissible(np.array([0.38, 3.0, 50.0]), prev, True)
 
 
+def test_tightening_grows_from_the_first_stage_to_the_last():
+    temp, rh = BoundTightening(temp_c=(0.1, 0.5), rh_pct=(0.4, 1.0)).margins(5)
+    np.testing.assert_allclose(temp, 0.1 + 0.4 * np.sqrt([0, 0.25, 0.5, 0.75, 1.0]))
+    np.testing.assert_allclose(rh, 0.4 + 0.6 * np.sqrt([0, 0.25, 0.5, 0.75, 1.0]))
+    temp, _ = BoundTightening(temp_c=(0.1, 0.5), profile='linear').margins(5)
+    np.testing.assert_allclose(temp, [0.1, 0.2, 0.3, 0.4, 0.5])
+    temp, rh = BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0)).margins(3)   # a flat one
+    np.testing.assert_array_equal(temp, [0.5] * 3)
+    np.testing.assert_array_equal(rh, [1.0] * 3)
+    temp, _ = BoundTightening(temp_c=(0.2, 0.5)).margins(1)   # horizon 1: the first stage's
+    np.testing.assert_array_equal(temp, [0.2])
+
+
 def test_temperature_bounds_follow_radiation():
     t_min, t_max = OutputBounds().temperature(np.array([0.0, 9.99, 10.0, 500.0]))
     np.testing.assert_array_equal(t_min, [10, 10, 15, 15])
@@ -43,6 +56,9 @@ def test_temperature_bounds_follow_radiation():
     (lambda: InputLimits(u_max=(1.0, -1.0, 3.0)), r'u_max=\(1.0, -1.0, 3.0\)'),
     (lambda: OutputBounds(day_temp_c=(20.0, 15.0)), r'day_temp_c=\(20.0, 15.0\)'),
     (lambda: OutputBounds(rh_max_pct=120.0), 'rh_max_pct=120.0'),
+    (lambda: BoundTightening(temp_c=(-0.1, 0.5)), r'temp_c=\(-0.1, 0.5\)'),
+    (lambda: BoundTightening(rh_pct=(1.0,)), r'rh_pct=\(1.0,\)'),
+    (lambda: BoundTightening(profile='cubic'), "profile='cubic'"),
 ])
 def test_bad_configuration_names_the_field(make, message):
     with pytest.raises(ConfigError, match=message):

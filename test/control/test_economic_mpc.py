@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from greenhouse_ros.closed_loop import run_closed_loop
-from greenhouse_ros.control import EconomicMPC, Measurement, MPCConfig, VanHentenPrediction
+from greenhouse_ros.control import (BoundTightening, EconomicMPC, Measurement, MPCConfig,
+                                    OutputBounds, VanHentenPrediction)
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.plant import VanHentenPlant, X0
 from greenhouse_ros.weather import NIGHT_RADIATION, synthetic_weather
@@ -91,6 +92,24 @@ def test_single_and_multiple_shooting_agree_on_the_first_move():
     assert np.abs(moves[0] - moves[1]).max() < 1e-4, moves
 
 
+def test_a_flat_tightening_plans_as_the_raised_bounds_do():
+    # A cold night with a humid start: both the temperature minimum and the RH maximum bind.
+    y = VanHentenPlant().output(np.array([0.05, 1e-3, 10.2, 0.0095]))
+    measurement = Measurement(0, y, np.array([0.0, 0.5, 60.0]))
+    forecast = WEATHER.forecast(0, 12)
+    raised = OutputBounds(night_temp_c=(10.5, 15.0), day_temp_c=(15.5, 20.0), rh_max_pct=84.0)
+    flat = BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0))
+    moves = []
+    for config in (MPCConfig(horizon=12, bounds=raised), MPCConfig(horizon=12, tightening=flat),
+                   MPCConfig(horizon=12)):
+        mpc = EconomicMPC(VanHentenPrediction(), config)
+        u, status = mpc.act(measurement, forecast)
+        assert status.ok, status.reason
+        moves.append(mpc._plan.copy())
+    np.testing.assert_allclose(moves[0], moves[1], atol=1e-6)
+    assert np.abs(moves[0] - moves[2]).max() > 1.0   # and the margin does change the plan
+
+
 def test_move_weight_smooths_the_plan():
     y = VanHentenPlant().output(np.array([0.05, 1e-3, 14.0, 0.009]))
     measurement = Measurement(0, y, np.array([0.3, 1.0, 40.0]))
@@ -120,6 +139,16 @@ def test_warm_start_needs_fewer_iterations():
 def test_bad_configuration_names_the_field(field, value):
     with pytest.raises(ConfigError, match=f'{field}={value!r}'):
         MPCConfig(**{field: value})
+
+
+@pytest.mark.parametrize('tightening, message', [
+    (BoundTightening(temp_c=(0.1, 5.0)),
+     r'tightening.temp_c=\(0.1, 5.0\): margins below the narrowest temperature band \(5 °C\)'),
+    (BoundTightening(rh_pct=(0.0, 40.0)), r'tightening.rh_pct=\(0.0, 40.0\)'),
+])
+def test_a_margin_as_wide_as_its_band_is_refused(tightening, message):
+    with pytest.raises(ConfigError, match=message):
+        MPCConfig(tightening=tightening)
 
 
 def test_the_direct_real_time_iteration_needs_the_gauss_newton_hessian():

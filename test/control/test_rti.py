@@ -88,6 +88,6 @@ def test_every_qp_solver_converges_to_ipopts_first_move(qp_solver, weather):
         return u
     exact = first_move(MPCConfig(horizon=HORIZON, tol=1e-10, max_wall_time_s=60.0))
     rti = first_move(replace(NEURAL_MPC, horizon=HORIZON, max_wall_time_s=60.0,
-                             qp_solver=qp_solver, sqp_iterations=40, bounds=MPCConfig().bounds,
-                             expand=True))
+                             qp_solver=qp_solver, sqp_iterations=40,
+                             tightening=MPCConfig().tightening, expand=True))
     assert np.max(np.abs(rti - exact) / ACTUATOR_MAX) < 1e-5, (rti, exact)
