@@ -12,7 +12,7 @@ from pathlib import Path
 from greenhouse_ros.control import (EconomicMPC, MPCConfig, RuleBasedController,
                                     VanHentenPrediction)
 from greenhouse_ros.control.base import Controller
-from greenhouse_ros.control.constraints import OutputBounds
+from greenhouse_ros.control.constraints import BoundTightening
 from greenhouse_ros.control.fallback import FallbackChain
 from greenhouse_ros.control.oracle import OracleController
 from greenhouse_ros.errors import ConfigError
@@ -34,10 +34,11 @@ NEURAL_MPC = MPCConfig(
     # sqpmethod's step without its second Jacobian (control/rti.py): the same closed loop,
     # GRU24 5.459 on season-40 either way, in 0.7 of the time (bench/bench_mpc_profile.py).
     rti_method='direct',
-    # Backed-off bounds: the network's errors over a horizon are of order 0.5-1 °C and 2-3 %
-    # (models/MODEL_CARD.md); the plant is scored on the true ones. Half a degree and 1 % kept
-    # violations under 0.2 % on paper-week and season-40 (README, "Back-off").
-    bounds=OutputBounds(night_temp_c=(10.5, 15.0), day_temp_c=(15.5, 20.0), rh_max_pct=84.0))
+    # Back-off: the plan keeps inside the temperature minimum and the RH maximum by a margin
+    # for the network's prediction error (models/MODEL_CARD.md); the plant is scored on the
+    # true bounds. Half a degree and 1 % at every stage kept violations under 0.2 % on
+    # paper-week and season-40 (README, "Back-off").
+    tightening=BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0)))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
 
 
@@ -82,8 +83,11 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
         config = replace(mpc_config or NEURAL_MPC, horizon=horizon,
                          max_wall_time_s=max_wall_time_s)
         neural = EconomicMPC(NeuralPrediction(predictor, backend=backend), config)
-        backups = [make_controller('mpc', horizon=horizon, max_wall_time_s=max_wall_time_s),
-                   RuleBasedController()]
+        # The fallback MPC keeps the neural one's bounds (a dataset episode varies them).
+        fallback_mpc = EconomicMPC(VanHentenPrediction(),
+                                   MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s,
+                                             bounds=config.bounds))
+        backups: list[Controller] = [fallback_mpc, RuleBasedController()]
         return FallbackChain(neural, backups, ('van_henten_mpc', 'rule'))
     raise ConfigError(f'controller={name!r}: expected one of '
                       f'{", ".join(CONTROLLERS + OFFLINE)}')

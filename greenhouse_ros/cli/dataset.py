@@ -9,7 +9,7 @@ import time
 
 from greenhouse_ros.cli._executor import add_executor_arguments, executor_config
 from greenhouse_ros.learning.dataset import (generate_dataset, generate_step_responses,
-                                             Scenario, StepResponseConfig)
+                                             NEURAL_POLICIES, Scenario, StepResponseConfig)
 from greenhouse_ros.learning.plans import (DatasetPlan, OPTIONS, PAPER_SAMPLES,
                                            plan_from_options)
 from greenhouse_ros.sweeps import ExecutorConfig, session
@@ -35,6 +35,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='add to every crop cycle N episodes (default 1) of random held '
                              'inputs (no MPC, seconds each): the input responses a neural MPC '
                              'will query')
+    parser.add_argument('--on-policy', nargs='+', choices=NEURAL_POLICIES, default=None,
+                        metavar='NET',
+                        help='add to every crop cycle one episode of the neural MPC with this '
+                             'network (gru, lstm; the input noise of --perturbation): data on '
+                             'the states and inputs that controller itself visits')
+    parser.add_argument('--policy-checkpoint', default=None, metavar='PATH',
+                        help='the on-policy network (a checkpoint without suffix; default the '
+                             'shipped one)')
     parser.add_argument('--step-responses', type=int, default=None, metavar='K',
                         help='after the episodes, K branches per episode with one input '
                              'stepped (DIR/episodes/<id>.steps.npz): the data of the input '

@@ -26,6 +26,12 @@ the episode's own continuation they show what that input alone changes, which a 
 get right for an optimiser that moves inputs one at a time; in closed-loop data the inputs move
 together with the weather and the state, so their separate effects are confounded.
 
+On-policy episodes (`on_policy`: 'gru', 'lstm') run the neural MPC itself, so that the data (and
+its step responses) cover the states and inputs that controller visits and the alternatives it
+weighs there: an optimiser seeks out wherever its model errs in its favour, and after one round
+of training those places are the neural MPC's own habits (night ventilation, a drier climate),
+which neither the van Henten MPC nor random inputs visit often (DAgger's argument).
+
 On disk: DIR/manifest.json (scenarios and generation settings) and one compressed NPZ per
 episode, DIR/episodes/<id>.npz with arrays d (T, 4), u (T, 3), y (T, 4) at 900 s, where row t
 holds d(t), the u(t) applied over [t, t+1) and y(t); an episode is written atomically, so an
@@ -48,8 +54,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenhouse_ros.closed_loop import run_closed_loop
-from greenhouse_ros.control import (ControlStatus, EconomicMPC, InputLimits, Measurement,
-                                    MPCConfig, OutputBounds, VanHentenPrediction)
+from greenhouse_ros.control import (Controller, ControlStatus, EconomicMPC, InputLimits,
+                                    Measurement, MPCConfig, OutputBounds, VanHentenPrediction)
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.plant.integrate import rk4
 from greenhouse_ros.plant.plant import ACTUATOR_MAX, X0
@@ -87,7 +93,11 @@ class Scenario:
     seed: int
     horizon: int = 24
     policy: str = 'mpc'
-    """'mpc': the MPC baseline (with `perturbation`); 'excitation': random held inputs."""
+    """'mpc': the MPC baseline (with `perturbation`); 'excitation': random held inputs;
+    'gru' / 'lstm': the neural MPC with that network (with `perturbation`): data on the
+    states and inputs that controller itself visits (on-policy)."""
+    checkpoint: str = ''
+    """A neural policy's checkpoint (a path without suffix; empty: the shipped model)."""
 
 
 @dataclass(frozen=True)
@@ -103,22 +113,34 @@ class Episode:
         return np.hstack([self.u, self.y, self.d])
 
 
-POLICIES = ('mpc', 'excitation')
+NEURAL_POLICIES = ('gru', 'lstm')
+POLICIES = ('mpc', 'excitation') + NEURAL_POLICIES
 
 
 def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 0,
                    perturbation: float = 0.05, vary: bool = True,
-                   excitation: int = 0) -> list[Scenario]:
+                   excitation: int = 0, on_policy: tuple[str, ...] = (),
+                   policy_checkpoint: str = '') -> list[Scenario]:
     """Cut each record into consecutive `days`-long crop cycles and draw their conditions.
 
     Weather sources are files or 'synthetic' / 'synthetic:SEED' (a year of the embedded
     generator with that seed). With `excitation` = n, each cycle's MPC episode is followed by
     n excitation episodes (id suffixes '-x', '-x2', ...) on the same weather and initial state;
-    the MPC episodes are the same as without them (the excitation seeds come from a second
-    generator).
+    with `on_policy` names ('gru', 'lstm'), by one neural-MPC episode each (suffix '-gru', ...;
+    the network of `policy_checkpoint`, or the shipped one), with the cycle's bounds and input
+    noise. The MPC episodes are the same as without them (the other seeds come from more
+    generators).
     """
+    for network in on_policy:
+        if network not in NEURAL_POLICIES:
+            raise ConfigError(f'on_policy={list(on_policy)!r}: {network!r} is not one of '
+                              f'{", ".join(NEURAL_POLICIES)}')
+    if policy_checkpoint and len(on_policy) != 1:
+        raise ConfigError(f'policy_checkpoint={policy_checkpoint!r}: needs exactly one '
+                          f'on-policy network, not {list(on_policy)!r}')
     rng = np.random.default_rng(seed)
     excitation_rng = np.random.default_rng([seed, 1])
+    policy_rng = np.random.default_rng([seed, 2])
     scenarios = []
     for source in weather_paths:
         record = _open(source, None, None)
@@ -159,6 +181,11 @@ def plan_scenarios(weather_paths: list[str], *, days: float = 40.0, seed: int = 
                 scenarios.append(replace(mpc_episode, episode_id=mpc_episode.episode_id + suffix,
                                          policy='excitation', perturbation=0.0,
                                          seed=int(excitation_rng.integers(2 ** 31))))
+            for network in on_policy:
+                scenarios.append(replace(mpc_episode,
+                                         episode_id=f'{mpc_episode.episode_id}-{network}',
+                                         policy=network, checkpoint=policy_checkpoint,
+                                         seed=int(policy_rng.integers(2 ** 31))))
     refuse_duplicate_ids(scenarios)
     return scenarios
 
@@ -213,10 +240,11 @@ def _open(source: str, start: datetime | None, days: float | None) -> Weather:
 
 
 class PerturbedController:
-    """The MPC with small exploratory noise on its moves, kept within the input limits."""
+    """A controller with small exploratory noise on its moves, kept within the input limits."""
 
-    def __init__(self, mpc: EconomicMPC, fraction: float, seed: int):
-        self.mpc, self.fraction = mpc, fraction
+    def __init__(self, mpc: Controller, fraction: float, seed: int,
+                 limits: InputLimits = InputLimits()):
+        self.mpc, self.fraction, self.limits = mpc, fraction, limits
         self.rng = np.random.default_rng(seed)
         self.name = mpc.name
 
@@ -224,7 +252,7 @@ class PerturbedController:
             forecast: NDArray[np.float64]) -> tuple[NDArray[np.float64], ControlStatus]:
         u, status = self.mpc.act(measurement, forecast)
         if self.fraction > 0:
-            limits = self.mpc.config.limits
+            limits = self.limits
             noisy = u + self.fraction * limits.upper * self.rng.standard_normal(3)
             night = forecast[0, 0] < NIGHT_RADIATION
             u = limits.project(noisy, measurement.u_applied, bool(night))
@@ -297,12 +325,21 @@ def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = Non
         raise ConfigError(f'{scenario.episode_id}: policy={scenario.policy!r}, expected one of '
                           f'{", ".join(POLICIES)}')
     controller: ExcitationController | PerturbedController
+    bounds = OutputBounds(night_temp_c=scenario.night_temp_c, day_temp_c=scenario.day_temp_c,
+                          rh_max_pct=scenario.rh_max_pct)
     if scenario.policy == 'excitation':
         controller = ExcitationController(scenario.seed)
         weather = vary_outdoor_co2(weather, scenario.seed + 1)
+    elif scenario.policy in NEURAL_POLICIES:
+        # The neural MPC as the CLI and the nodes make it (its fallbacks included); wiring is
+        # the one place that maps a name to a controller. Imported here: it loads torch.
+        from greenhouse_ros.wiring import make_controller, NEURAL_MPC
+        neural = make_controller(scenario.policy, horizon=scenario.horizon,
+                                 checkpoint=scenario.checkpoint,
+                                 mpc_config=replace(NEURAL_MPC, bounds=bounds,
+                                                    parallel_threads=1))
+        controller = PerturbedController(neural, scenario.perturbation, scenario.seed)
     else:
-        bounds = OutputBounds(night_temp_c=scenario.night_temp_c,
-                              day_temp_c=scenario.day_temp_c, rh_max_pct=scenario.rh_max_pct)
         mpc = EconomicMPC(VanHentenPrediction(),
                           MPCConfig(horizon=scenario.horizon, bounds=bounds))
         controller = PerturbedController(mpc, scenario.perturbation, scenario.seed)
@@ -368,8 +405,9 @@ def generate_dataset(scenarios: list[Scenario], out: str | Path, *, jobs: int = 
                'scenarios': [asdict(s) for s in scenarios]}
     if manifest.exists():
         existing = json.loads(manifest.read_text())
-        for old in existing['scenarios']:   # manifests from before the policy field
+        for old in existing['scenarios']:   # manifests from before these fields
             old.setdefault('policy', 'mpc')
+            old.setdefault('checkpoint', '')
         if existing['scenarios'] != json.loads(json.dumps(planned['scenarios'])):
             raise ConfigError(f'{manifest}: a different dataset is already there; choose '
                               'another --out or the same settings')

@@ -31,6 +31,8 @@ class DatasetPlan:
     seed: int = 0
     perturbation: float = 0.05
     excitation: int = 0
+    on_policy: tuple[str, ...] = ()
+    policy_checkpoint: str = ''
     step_responses: int = 0
     step_horizon: int = 24
     no_variation: bool = False
@@ -38,6 +40,7 @@ class DatasetPlan:
     description: str = ''
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, 'on_policy', tuple(self.on_policy))   # a list from YAML/argv
         require(len(self.weather) > 0, 'weather', list(self.weather), 'at least one source')
         require(self.days > 0, 'days', self.days, '> 0')
         require(self.excitation >= 0, 'excitation', self.excitation, '>= 0')
@@ -46,7 +49,8 @@ class DatasetPlan:
     def scenarios(self) -> list[Scenario]:
         return plan_scenarios(list(self.weather), days=self.days, seed=self.seed,
                               perturbation=self.perturbation, vary=not self.no_variation,
-                              excitation=self.excitation)
+                              excitation=self.excitation, on_policy=tuple(self.on_policy),
+                              policy_checkpoint=self.policy_checkpoint)
 
 
 OPTIONS = tuple(f.name for f in fields(DatasetPlan) if f.name not in ('name', 'description'))

@@ -255,6 +255,36 @@ def test_synthetic_seeds_and_several_excitation_episodes_per_cycle():
     assert not np.allclose(one.d[:, 2], zero.d[:, 2])
 
 
+def test_on_policy_episodes_run_the_neural_mpc_under_the_cycles_conditions():
+    from greenhouse_ros.closed_loop import run_closed_loop
+    from greenhouse_ros.control import OutputBounds
+    from greenhouse_ros.learning.dataset import _open, plan_scenarios, run_episode
+    from greenhouse_ros.wiring import make_controller, NEURAL_MPC
+    plain = plan_scenarios(['synthetic:3'], days=40, seed=1, excitation=1)
+    mixed = plan_scenarios(['synthetic:3'], days=40, seed=1, excitation=1, on_policy=('gru',))
+    assert [s for s in mixed if s.policy != 'gru'] == plain   # the other episodes unchanged
+    assert [s.episode_id for s in mixed[:3]] == ['synthetic3-20140101', 'synthetic3-20140101-x',
+                                                 'synthetic3-20140101-gru']
+    mpc, neural = mixed[0], mixed[2]
+    assert (neural.night_temp_c, neural.x0, neural.perturbation) == (
+        mpc.night_temp_c, mpc.x0, mpc.perturbation) and neural.seed != mpc.seed
+    # Without its noise the episode is the neural MPC's closed loop under the cycle's bounds.
+    short = replace(neural, days=0.25, perturbation=0.0, start='2014-03-01')
+    episode = run_episode(short)
+    bounds = OutputBounds(night_temp_c=short.night_temp_c, day_temp_c=short.day_temp_c,
+                          rh_max_pct=short.rh_max_pct)
+    controller = make_controller('gru', mpc_config=replace(NEURAL_MPC, bounds=bounds,
+                                                           parallel_threads=1))
+    weather = _open(short.weather, datetime(2014, 3, 1), short.days)
+    expected = run_closed_loop(controller, weather, x0=np.array(short.x0), forecast_steps=24)
+    np.testing.assert_array_equal(episode.u[:-1], expected.u[:-1])
+    assert all(expected.ok[:-1]), set(expected.status)   # the network planned every step
+    with pytest.raises(ConfigError, match="'tcn' is not one of gru, lstm"):
+        plan_scenarios(['synthetic'], on_policy=('tcn',))
+    with pytest.raises(ConfigError, match='needs exactly one on-policy network'):
+        plan_scenarios(['synthetic'], on_policy=('gru', 'lstm'), policy_checkpoint='m/gru')
+
+
 def test_dataset_generation_resumes_without_duplicating_episodes(tmp_path):
     from dataclasses import replace
 
