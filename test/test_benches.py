@@ -70,3 +70,39 @@ def test_sweep_cost_bench_prices_the_plan_and_every_cell_of_the_grid(shared_weat
     walls = [line for line in lines if line.startswith(('| 2 |', '| 64 |'))]
     two, many = ([float(v) for v in line.strip('| ').split(' | ')] for line in walls)
     assert two[2] > many[2] > 0   # more cores, less wall time
+
+
+def test_habits_bench_means_inputs_and_climate_by_day_and_by_night(tmp_path):
+    import numpy as np
+
+    from greenhouse_ros.closed_loop import Trajectory
+    habits_bench = _bench_module('bench_closed_loop_habits')
+    n = 96 * 2   # two days; the first has radiation only in its rows 40-60
+    d = np.zeros((n + 1, 4))
+    d[40:60, 0] = 300.0
+    u = np.column_stack([np.full(n + 1, 0.5), np.arange(n + 1.0), np.full(n + 1, 20.0)])
+    u[-1] = np.nan
+    y = np.column_stack([np.ones(n + 1), np.full(n + 1, 800.0), np.arange(n + 1.0) / 10,
+                         np.full(n + 1, 80.0)])
+    trajectory = Trajectory(d=d, u=u, x=np.zeros((n + 1, 4)), y=y,
+                            solve_time_s=np.zeros(n + 1), iterations=np.zeros(n + 1, dtype=int),
+                            status=[''] * (n + 1), ok=np.ones(n + 1, dtype=bool),
+                            clamped=[''] * (n + 1))
+    means = habits_bench.habits(trajectory, days=1.0)   # rows 0..95
+    night = [k for k in range(96) if not 40 <= k < 60]
+    assert means['day'] == pytest.approx([49.5, 20.0, 0.5, 4.95, 800.0, 80.0])
+    assert means['night'] == pytest.approx([np.mean(night), 20.0, 0.5, np.mean(night) / 10,
+                                            800.0, 80.0])
+    folder = tmp_path / 'synthetic-40' / 'gru24'
+    folder.mkdir(parents=True)
+    trajectory.write_csv(folder / 'trajectory.csv')
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_closed_loop_habits.py'),
+                             '--results', str(tmp_path), '--scenario', 'synthetic-40',
+                             '--days', '1'], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert '| gru24 | day | 49.50 | 20.0 | 0.500 | 4.95 | 800 | 80.0 |' in result.stdout
+    assert '| mpc24 |' not in result.stdout   # a row without a run is left out
+    missing = subprocess.run([sys.executable, str(BENCH / 'bench_closed_loop_habits.py'),
+                              '--results', str(tmp_path), '--scenario', 'paper-week'],
+                             capture_output=True, text=True, timeout=120)
+    assert missing.returncode == 1 and 'bench table --scenario paper-week' in missing.stderr

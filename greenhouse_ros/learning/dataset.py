@@ -242,15 +242,15 @@ def _open(source: str, start: datetime | None, days: float | None) -> Weather:
 class PerturbedController:
     """A controller with small exploratory noise on its moves, kept within the input limits."""
 
-    def __init__(self, mpc: Controller, fraction: float, seed: int,
+    def __init__(self, controller: Controller, fraction: float, seed: int,
                  limits: InputLimits = InputLimits()):
-        self.mpc, self.fraction, self.limits = mpc, fraction, limits
+        self.controller, self.fraction, self.limits = controller, fraction, limits
         self.rng = np.random.default_rng(seed)
-        self.name = mpc.name
+        self.name = controller.name
 
     def act(self, measurement: Measurement,
             forecast: NDArray[np.float64]) -> tuple[NDArray[np.float64], ControlStatus]:
-        u, status = self.mpc.act(measurement, forecast)
+        u, status = self.controller.act(measurement, forecast)
         if self.fraction > 0:
             limits = self.limits
             noisy = u + self.fraction * limits.upper * self.rng.standard_normal(3)

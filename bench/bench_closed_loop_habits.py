@@ -1,0 +1,69 @@
+"""What each controller of a Table 5 run does by day and by night: mean inputs and climate.
+
+Usage: python bench/bench_closed_loop_habits.py [--results results/table5] [--days 10]
+       [--scenario synthetic-40 season-40 ...] [--rows mpc24 gru24 ...]
+Reads OUT/<scenario>/<row>/trajectory.csv of `greenhouse-ros bench table` (nothing is rerun)
+and prints, per scenario, one markdown row per controller and period (day: d_rad >= 10 W m-2)
+over the first --days: mean ventilation [mm s-1], heating [W m-2], CO2 supply [mg m-2 s-1],
+temperature [°C], CO2 [ppm] and RH [%]. Scores say how much a controller loses; this says how:
+a neural MPC that heats and ventilates at once, or doses CO2 that its vents let out, is paying
+for a response its network gets wrong (README, Neural MPC, "What this shows").
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from greenhouse_ros.closed_loop import Trajectory
+from greenhouse_ros.weather import NIGHT_RADIATION
+
+DEFAULT_ROWS = ('oracle', 'mpc24', 'rule', 'gru6', 'gru24', 'lstm6', 'lstm24')
+COLUMNS = ('ventilation [mm s-1]', 'heating [W m-2]', 'CO2 supply [mg m-2 s-1]',
+           'temperature [°C]', 'CO2 [ppm]', 'RH [%]')
+
+
+def habits(trajectory: Trajectory, days: float) -> dict[str, list[float]]:
+    """{'day': [...], 'night': [...]}: the means of COLUMNS over the first `days` (the rows
+    with an input; the last row has none)."""
+    rows = min(trajectory.steps, int(round(days * 86400 / trajectory.step_s)))
+    u, y, rad = trajectory.u[:rows], trajectory.y[:rows], trajectory.d[:rows, 0]
+    values = np.column_stack([u[:, 1], u[:, 2], u[:, 0], y[:, 2], y[:, 1], y[:, 3]])
+    night = rad < NIGHT_RADIATION
+    return {period: values[mask].mean(axis=0).tolist() if mask.any() else [np.nan] * 6
+            for period, mask in (('day', ~night), ('night', night))}
+
+
+def table(results: Path, scenario: str, rows: list[str], days: float) -> str:
+    lines = [f'`{scenario}`, first {days:g} days:', '',
+             '| controller | period | ' + ' | '.join(COLUMNS) + ' |',
+             '|---|---|' + '---:|' * len(COLUMNS)]
+    for row in rows:
+        path = results / scenario / row / 'trajectory.csv'
+        if not path.is_file():
+            continue
+        for period, means in habits(Trajectory.read_csv(path), days).items():
+            digits = (2, 1, 3, 2, 0, 1)
+            lines.append(f'| {row} | {period} | '
+                         + ' | '.join(f'{v:.{n}f}' for v, n in zip(means, digits)) + ' |')
+    return '\n'.join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--results', type=Path, default=Path('results') / 'table5')
+    parser.add_argument('--scenario', nargs='+', default=['synthetic-40', 'season-40'])
+    parser.add_argument('--rows', nargs='+', default=list(DEFAULT_ROWS))
+    parser.add_argument('--days', type=float, default=10.0)
+    args = parser.parse_args()
+    for scenario in args.scenario:
+        if not (args.results / scenario).is_dir():
+            raise SystemExit(f'{args.results / scenario}: no such table; run '
+                             f'`greenhouse-ros bench table --scenario {scenario}` first')
+        print(table(args.results, scenario, args.rows, args.days) + '\n')
+
+
+if __name__ == '__main__':
+    main()
