@@ -38,3 +38,17 @@ def test_a_plan_file_with_an_unknown_key_is_refused(tmp_path):
         'synthetic3-20140101', 'synthetic3-20140103']
     with pytest.raises(ConfigError, match="plan='nowhere'"):
         load_plan('nowhere')
+
+
+def test_on_policy_episodes_come_from_options_and_plan_files_alike(tmp_path):
+    from_options = plan_from_options(None, {'weather': ['synthetic:3'], 'days': 20.0,
+                                            'on_policy': ['gru'], 'policy_checkpoint': 'm/g'})
+    path = tmp_path / 'dagger.yaml'
+    path.write_text('weather: synthetic:3\ndays: 20\non_policy: [gru]\n'
+                    'policy_checkpoint: m/g\n')
+    from_file = load_plan(str(path))
+    assert from_options.on_policy == from_file.on_policy == ('gru',)
+    scenarios = from_file.scenarios()
+    assert scenarios == from_options.scenarios()
+    assert [(s.episode_id, s.policy, s.checkpoint) for s in scenarios[:2]] == [
+        ('synthetic3-20140101', 'mpc', ''), ('synthetic3-20140101-gru', 'gru', 'm/g')]
