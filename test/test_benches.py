@@ -106,3 +106,17 @@ def test_habits_bench_means_inputs_and_climate_by_day_and_by_night(tmp_path):
                               '--results', str(tmp_path), '--scenario', 'paper-week'],
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 1 and 'bench table --scenario paper-week' in missing.stderr
+
+
+def test_settings_bench_reads_margins_along_the_horizon():
+    from greenhouse_ros.control import BoundTightening
+    settings = _bench_module('bench_neural_settings')
+    config = settings.config_from('tighten_temp=0.1:0.5,tighten_rh=0.4:1,tighten_profile=linear')
+    assert config.tightening == BoundTightening(temp_c=(0.1, 0.5), rh_pct=(0.4, 1.0),
+                                                profile='linear')
+    assert config.bounds == settings.NEURAL_MPC.bounds   # the scored bounds are untouched
+    none = settings.config_from('tighten_temp=0:0,tighten_rh=0:0,move_weight=10')
+    assert none.tightening == BoundTightening() and none.move_weight == 10.0
+    assert settings.config_from('-') == settings.NEURAL_MPC
+    with pytest.raises(SystemExit, match=r"unknown \['tighten'\]"):
+        settings.config_from('tighten=1')
