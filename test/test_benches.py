@@ -120,3 +120,23 @@ def test_settings_bench_reads_margins_along_the_horizon():
     assert settings.config_from('-') == settings.NEURAL_MPC
     with pytest.raises(SystemExit, match=r"unknown \['tighten'\]"):
         settings.config_from('tighten=1')
+
+
+@pytest.mark.slow
+def test_errors_by_policy_bench_splits_the_held_out_pairs_by_episode_policy(tmp_path):
+    from greenhouse_ros.learning.dataset import (generate_dataset, generate_step_responses,
+                                                 plan_scenarios, StepResponseConfig)
+    folder = tmp_path / 'mixed'
+    generate_dataset(plan_scenarios(['synthetic'], days=1.0, excitation=1)[:4], folder)
+    generate_step_responses(folder, StepResponseConfig(count=200))
+    # Four equal episodes (mpc, excitation, mpc, excitation): fold 1 lies in the first, fold 3
+    # in the second, so each fold's pairs have one policy.
+    for fold, policy in (('1', 'mpc'), ('3', 'excitation')):
+        result = subprocess.run([sys.executable, str(BENCH / 'bench_errors_by_policy.py'),
+                                 '--data', str(folder), '--horizon', '4', '--fold', fold],
+                                capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stderr
+        body = [line for line in result.stdout.splitlines() if line.startswith('| mixed |')]
+        assert [line.split(' | ')[2] for line in body] == [policy], result.stdout
+        values = [float(v) for v in body[0].strip('| ').split(' | ')[3:]]
+        assert len(values) == 13 and values[0] > 0 and all(v >= 0 for v in values[1:])

@@ -217,6 +217,7 @@ class EconomicMPC:
         self.name = ('mpc' if prediction.name == 'van_henten' else prediction.name) + \
             str(config.horizon)   # as wiring.controller_name
         self._u_max = config.limits.upper
+        self._temp_margin, self._rh_margin = config.tightening.margins(config.horizon)
         self._z_scale = np.asarray(prediction.z_scale, dtype=float)
         self._rollout = prediction.transition.mapaccum('rollout', config.horizon)
         self._build()
@@ -494,10 +495,10 @@ class EconomicMPC:
         move_high[:, 0] += w_prev
         # Soft bounds on y(k+1..k+N), day or night by the forecast radiation at that step.
         tmin, tmax = c.bounds.temperature(np.r_[d_fc[1:, 0], d_fc[-1:, 0]])
-        temp_margin, rh_margin = c.tightening.margins(n)
-        limits = {'co2_high': np.full(n, c.bounds.co2_max_ppm), 'temp_low': tmin + temp_margin,
-                  'temp_high': tmax, 'rh_low': np.full(n, c.bounds.rh_min_pct),
-                  'rh_high': c.bounds.rh_max_pct - rh_margin}
+        limits = {'co2_high': np.full(n, c.bounds.co2_max_ppm),
+                  'temp_low': tmin + self._temp_margin, 'temp_high': tmax,
+                  'rh_low': np.full(n, c.bounds.rh_min_pct),
+                  'rh_high': c.bounds.rh_max_pct - self._rh_margin}
         soft_high = np.array([sense * limits[name] / rng for name, _, sense, rng in _SOFT_ROWS])
         lbg = np.r_[move_low.T.ravel(), np.zeros(nz_total), np.full(_NS * n, -np.inf)]
         ubg = np.r_[move_high.T.ravel(), np.zeros(nz_total), soft_high.T.ravel()]
