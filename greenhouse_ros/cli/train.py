@@ -84,6 +84,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     rollout.add_argument('--dw-sum-weight', type=float, default=RolloutConfig.dw_sum_weight,
                          help='weight of the error of the dry-weight response summed over the '
                               "horizon (what the economic MPC's objective adds up)")
+    rollout.add_argument('--jacobian-weight', type=float, default=RolloutConfig.jacobian_weight,
+                         help="weight of the error of the network's one-step Jacobian by every "
+                              "u and y of the window against the plant's exact one (zero on "
+                              'the older rows); 0: off')
     rollout.add_argument('--level-tolerance', type=float, nargs=4,
                          default=RolloutConfig.level_tolerance,
                          metavar=('DW', 'CO2', 'TEMP', 'RH'),
@@ -160,7 +164,8 @@ def main(args: argparse.Namespace) -> int:
             horizons=tuple(args.rollout_horizons), batch=args.rollout_batch, lr=args.rollout_lr,
             lr_gamma=args.rollout_lr_gamma,
             pairs_per_epoch=args.pairs_per_epoch, response_weight=args.response_weight,
-            dw_sum_weight=args.dw_sum_weight, level_tolerance=tuple(args.level_tolerance),
+            dw_sum_weight=args.dw_sum_weight, jacobian_weight=args.jacobian_weight,
+            level_tolerance=tuple(args.level_tolerance),
             output_weights=tuple(args.rollout_output_weights), seed=args.seed,
             device=args.device, threads=args.threads)
         train_pairs, _ = pair_split(episodes, steps, architecture.window,

@@ -17,7 +17,14 @@ temperature:
   the one term where an input's effect cannot hide behind the weather's;
 - horizon-sum error of the dry-weight response: the economic MPC's objective sums dry weight
   over its horizon, so small errors of one sign at every stage add up to what it pays for an
-  input; over the RMS of the true sum for that input (`LossScales.dw_sum`).
+  input; over the RMS of the true sum for that input (`LossScales.dw_sum`);
+- one-step Jacobian error (`RolloutConfig.jacobian_weight`): the network's derivative of
+  y(t+1) by every u and y entry of the base window against the plant's exact one
+  (`learning.jacobians`: the last row's, and zero for every older row), each entry over the
+  RMS of its true value (`LossScales.jacobian`). The QP of the neural MPC sees the network
+  through that derivative alone; without the term the shipped networks spread an input's
+  effect over the window's older rows and get dry weight's derivative by the inputs wrong by
+  2-4 times its size.
 
 A curriculum raises the horizon epoch by epoch (`RolloutConfig.horizons`), starting from a
 trained one-step network (whose scalers and change scale are kept).
@@ -37,6 +44,8 @@ import torch
 from greenhouse_ros.errors import require
 from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import Episode, StepResponses
+from greenhouse_ros.learning.jacobians import (JACOBIAN_COLUMNS, one_step_jacobians,
+                                               scaled_jacobians)
 from greenhouse_ros.learning.networks import RecurrentPredictor
 from greenhouse_ros.learning.train import _device, episode_offsets
 
@@ -63,6 +72,8 @@ class RolloutConfig:
     """Weight of the response term beside the two roll-out terms."""
     dw_sum_weight: float = 0.0
     """Weight of the horizon-sum error of the dry-weight response (0: off)."""
+    jacobian_weight: float = 0.0
+    """Weight of the one-step Jacobian error at each pair's base window (0: off)."""
     output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Factor on each output's terms (dry weight, CO2, temperature, humidity)."""
     level_tolerance: tuple[float, float, float, float] = (0.5, 20.0, 0.25, 0.5)
@@ -88,6 +99,7 @@ class RolloutConfig:
         require(self.pairs_per_epoch >= 1, 'pairs_per_epoch', self.pairs_per_epoch, '>= 1')
         require(self.response_weight >= 0, 'response_weight', self.response_weight, '>= 0')
         require(self.dw_sum_weight >= 0, 'dw_sum_weight', self.dw_sum_weight, '>= 0')
+        require(self.jacobian_weight >= 0, 'jacobian_weight', self.jacobian_weight, '>= 0')
         require(len(self.output_weights) == 4 and all(w > 0 for w in self.output_weights),
                 'output_weights', self.output_weights, 'four values > 0')
         require(len(self.level_tolerance) == 4 and all(v > 0 for v in self.level_tolerance),
@@ -149,11 +161,14 @@ class PairTensors:
 
     window (n, L, 11): the base window ending at t0 (its last column's u is the base input);
     branch_u0 (n, 3): the branch's input at t0; base_rows / branch_rows (n, H, 11): rows
-    t0+1..t0+H of each (u, y, d; y is the truth); inputs (n,): the stepped input.
+    t0+1..t0+H of each (u, y, d; y is the truth); inputs (n,): the stepped input;
+    jacobian (n, 4, 7) with `jacobians`, else None: the plant's scaled dy(t0+1)/d[u, y](t0)
+    (`learning.jacobians`).
     """
 
     def __init__(self, predictor: Predictor, episodes: list[Episode],
-                 steps: list[StepResponses | None], index: PairIndex, horizon: int):
+                 steps: list[StepResponses | None], index: PairIndex, horizon: int,
+                 *, jacobians: bool = False):
         window = predictor.architecture.window
         scale = predictor.feature_scaler
         n = len(index.rows)
@@ -183,6 +198,14 @@ class PairTensors:
         self.branch_rows = tensor(scale.transform(branch_rows))
         self.branch_u0 = tensor(u_scale)
         self.inputs = torch.as_tensor(inputs)
+        self.jacobian: torch.Tensor | None = None
+        if jacobians:
+            last = base[:, window - 1]
+            _, physical = one_step_jacobians(last[:, Y_COLUMNS], last[:, U_COLUMNS],
+                                             last[:, D_COLUMNS])
+            self.jacobian = tensor(scaled_jacobians(
+                physical, scale.high - scale.low,
+                predictor.target_scaler.high - predictor.target_scaler.low))
 
     def __len__(self) -> int:
         return int(self.window.shape[0])
@@ -213,6 +236,32 @@ class LossScales:
     """(3, H, 4): RMS of the true response (branch - base) at stage j to each input."""
     dw_sum: NDArray[np.float64]
     """(3, H): RMS of the true dry-weight response summed over stages 1..j, per input."""
+    jacobian: NDArray[np.float64] | None = None
+    """(4, 7): what an error of each one-step Jacobian entry is measured against
+    (`jacobian_scales`); None without Jacobian labels."""
+
+
+def jacobian_scales(jacobian: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(4, 7) scale of each entry of scaled one-step Jacobians (n, 4, 7): the RMS of its
+    true value, floored, per output and per block (the u columns, the y columns), at a tenth
+    of the median RMS of that block's entries that are not about zero. The floor is for the
+    entries that are zero by the physics (CO2 dosing does not heat the air): their error is
+    measured against the size of the derivatives beside them, not divided by zero. An
+    output's derivative by itself (about 1 for dry weight) is left out of its floor, or it
+    would drown the small cross terms that decide growth (dry weight by CO2 and temperature)."""
+    rms = np.sqrt(np.mean(np.asarray(jacobian, dtype=float) ** 2, axis=0))
+    scales = np.empty_like(rms)
+    for o in range(rms.shape[0]):
+        for block in (range(0, 3), range(3, 7)):
+            own = 3 + o   # the column of output o among the window's y
+            others = np.array([rms[o, c] for c in block if c != own])
+            alive = others[others > 1e-3 * others.max()] if others.max() > 0 else others[:0]
+            if not alive.size:   # only the output's own derivative moves (temperature)
+                alive = rms[o, list(block)]
+            floor = max(0.1 * float(np.median(alive[alive > 0])) if np.any(alive > 0)
+                        else 1.0, 1e-12)
+            scales[o, list(block)] = np.maximum(rms[o, list(block)], floor)
+    return scales
 
 
 def loss_scales(data: PairTensors, horizon: int, predictor: Predictor,
@@ -233,8 +282,31 @@ def loss_scales(data: PairTensors, horizon: int, predictor: Predictor,
                        if np.any(data.inputs.numpy() == i) else np.ones(horizon)
                        for i in range(3)])
     dw_sum = np.maximum(dw_sum, 0.1 * dw_sum.mean(axis=0, keepdims=True))
+    jacobian = (jacobian_scales(data.jacobian.double().numpy())
+                if data.jacobian is not None else None)
     return LossScales(level=level, response=np.maximum(response, 1e-9),
-                      dw_sum=np.maximum(dw_sum, 1e-9))
+                      dw_sum=np.maximum(dw_sum, 1e-9), jacobian=jacobian)
+
+
+def network_jacobian(model: RecurrentPredictor, window: torch.Tensor, *,
+                     create_graph: bool = False) -> torch.Tensor:
+    """(B, 4, L, 7): d y(t+1) / d window[:, row, u and y columns] of the network at each of
+    the windows (B, L, 11), by one backward pass per output (a window's output depends on that
+    window alone, so the batch's sum separates). create_graph: to train on it."""
+    x = window.detach().clone().requires_grad_(True)
+    y = model(x)
+    rows = [torch.autograd.grad(y[:, o].sum(), x, create_graph=create_graph,
+                                retain_graph=True)[0][..., JACOBIAN_COLUMNS]
+            for o in range(y.shape[1])]
+    return torch.stack(rows, dim=1)
+
+
+def jacobian_error(net: torch.Tensor, truth: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """(B, 4, L, 7) error of network Jacobians `net` against the plant's last-row ones
+    `truth` (B, 4, 7) and zero on the older rows, over `scale` (4, 7)."""
+    target = torch.zeros_like(net)
+    target[:, :, -1] = truth
+    return (net - target) / scale[None, :, None, :]
 
 
 def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tensor,
@@ -264,6 +336,17 @@ def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tenso
                                    device=device)[data.inputs[batch].to(device)]
         total = total + config.dw_sum_weight * weight[0] * torch.mean(
             (error[:, :, 0].sum(dim=1) / dw_scale) ** 2)
+    if config.jacobian_weight:
+        if data.jacobian is None or scales.jacobian is None:
+            raise ValueError('jacobian_weight > 0 needs PairTensors(..., jacobians=True)')
+        # Under no_grad (validation) the derivative still needs autograd, but not its graph.
+        training = torch.is_grad_enabled()
+        with torch.enable_grad():
+            net = network_jacobian(model, window, create_graph=training)
+        scale = torch.as_tensor(scales.jacobian, dtype=torch.float32, device=device)
+        jac = jacobian_error(net, data.jacobian[batch].to(device), scale) ** 2
+        # Not times output_weights: the scales already size every entry.
+        total = total + config.jacobian_weight * torch.mean(jac.sum(dim=2))
     return total
 
 
@@ -284,8 +367,10 @@ def train_rollout(predictor: Predictor, episodes: list[Episode],
     train_rows = PairIndex(index.rows[np.sort(order[n_val:])])
     val_rows = PairIndex(index.rows[np.sort(order[:n_val])])
     horizon = config.max_horizon
-    data = PairTensors(predictor, episodes, steps, train_rows, horizon)
-    val = PairTensors(predictor, episodes, steps, val_rows, horizon) if n_val else None
+    labels = config.jacobian_weight > 0
+    data = PairTensors(predictor, episodes, steps, train_rows, horizon, jacobians=labels)
+    val = (PairTensors(predictor, episodes, steps, val_rows, horizon, jacobians=labels)
+           if n_val else None)
     scales = loss_scales(data, horizon, predictor, config)
     model = RecurrentPredictor(predictor.architecture)
     model.load_state_dict(predictor.model.state_dict())

@@ -1,0 +1,153 @@
+"""The plant's one-step Jacobians as labels, and the training term built on them."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from greenhouse_ros.learning.dataset import (plan_scenarios, run_episode, step_responses,
+                                             StepResponseConfig)
+from greenhouse_ros.learning.jacobians import one_step_jacobians, scaled_jacobians
+from greenhouse_ros.learning.checkpoints import Predictor
+from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
+from greenhouse_ros.learning.rollout_training import (jacobian_error, jacobian_scales,
+                                                      loss_scales, network_jacobian, pair_losses,
+                                                      PairIndex, PairTensors, RolloutConfig,
+                                                      train_rollout)
+from greenhouse_ros.learning.scaling import MinMaxScaler
+from greenhouse_ros.plant.plant import VanHentenPlant
+from greenhouse_ros.plant.van_henten import state_from_output
+
+
+@pytest.fixture(scope='module')
+def episode():
+    """Two days of the MPC's closed loop on synthetic weather."""
+    scenario = replace(plan_scenarios(['synthetic'], days=40, seed=3)[1], days=2.0, horizon=6)
+    return run_episode(scenario)
+
+
+def test_labels_are_the_plants_step_and_its_finite_differences(episode):
+    rows = np.array([5, 40, 100, 150])   # night and day
+    y, u, d = episode.y[rows], episode.u[rows], episode.d[rows]
+    y_next, jac = one_step_jacobians(y, u, d)
+    # The episode's own next rows: the labels describe the plant that made the data.
+    np.testing.assert_allclose(y_next, episode.y[rows + 1], rtol=1e-10, atol=1e-9)
+    plant = VanHentenPlant()
+
+    def step(y_row, u_row, d_row):
+        x_next, _ = plant.step(state_from_output(y_row), u_row, d_row)
+        return plant.output(x_next)
+    for i in range(len(rows)):
+        for c in range(7):
+            h = 1e-6 * max(1.0, abs(np.r_[u[i], y[i]][c]))
+            plus, minus = np.r_[u[i], y[i]].copy(), np.r_[u[i], y[i]].copy()
+            plus[c] += h
+            minus[c] -= h
+            central = (step(plus[3:], plus[:3], d[i]) - step(minus[3:], minus[:3], d[i])) / (2 * h)
+            np.testing.assert_allclose(jac[i, :, c], central, rtol=1e-4,
+                                       atol=1e-7 * np.abs(jac[i]).max())
+    # CO2 dosing does not heat the air; heating moves the temperature up.
+    assert np.all(jac[:, 2, 0] == 0) and np.all(jac[:, 2, 2] > 0)
+
+
+def test_scaled_labels_use_the_scalers_spans():
+    jac = np.ones((2, 4, 7))
+    features = np.arange(1.0, 12.0)
+    targets = np.array([2.0, 4.0, 5.0, 10.0])
+    got = scaled_jacobians(jac, features, targets)
+    assert got[1, 3, 6] == pytest.approx(7.0 / 10.0)
+    assert got[0, 0, 2] == pytest.approx(3.0 / 2.0)
+
+
+def test_scales_floor_the_entries_that_the_physics_makes_zero():
+    rng = np.random.default_rng(0)
+    jac = np.zeros((50, 4, 7))
+    jac[:, 0, 3] = 1.0 + 0.01 * rng.standard_normal(50)       # dry weight by itself
+    jac[:, 0, 4] = 1e-4 * rng.standard_normal(50)              # dry weight by CO2
+    jac[:, 0, 5] = 3e-4 * rng.standard_normal(50)              # dry weight by temperature
+    jac[:, 2, 2] = 0.1 * rng.standard_normal(50)               # temperature by heating
+    jac[:, 2, 5] = 0.8 + 0.01 * rng.standard_normal(50)        # temperature by itself
+    scales = jacobian_scales(jac)
+    rms = np.sqrt(np.mean(jac ** 2, axis=0))
+    # A moving entry is measured against its own size.
+    for o, c in ((0, 4), (0, 5), (2, 2), (2, 5), (0, 3)):
+        assert scales[o, c] == pytest.approx(rms[o, c])
+    # A zero entry against a tenth of its neighbours', the output's own derivative left out.
+    assert scales[0, 6] == pytest.approx(0.1 * np.median(rms[0, 4:6]))
+    assert scales[2, 3] == pytest.approx(0.1 * rms[2, 5])      # only the own one moves
+    assert scales[2, 0] == pytest.approx(0.1 * rms[2, 2])
+    assert np.all(scales > 0)
+
+
+def tiny_predictor(episode, seed=0, window=3):
+    torch.manual_seed(seed)
+    architecture = Architecture(arch='gru', window=window, hidden=4, layers=1, head=6,
+                                residual=True, change_scale=(0.01, 0.05, 0.02, 0.03))
+    model = RecurrentPredictor(architecture).eval()
+    scaler = MinMaxScaler.fit(episode.features())
+    return Predictor(model, scaler, MinMaxScaler(scaler.low[3:7], scaler.high[3:7]))
+
+
+def test_network_jacobian_is_the_networks_derivative_by_each_window_entry(episode):
+    predictor = tiny_predictor(episode, seed=1)
+    model = predictor.model.double()
+    window = torch.as_tensor(predictor.feature_scaler.transform(episode.features()[10:13]))[None]
+    window = torch.cat([window, window.flip(1)])
+    got = network_jacobian(model, window)
+    assert got.shape == (2, 4, 3, 7)
+    h = 1e-6
+    for b in range(2):
+        for row in range(3):
+            for c in range(7):
+                plus, minus = window[b:b + 1].clone(), window[b:b + 1].clone()
+                plus[0, row, c] += h
+                minus[0, row, c] -= h
+                with torch.no_grad():
+                    central = (model(plus) - model(minus))[0] / (2 * h)
+                np.testing.assert_allclose(got[b, :, row, c].detach().numpy(), central.numpy(),
+                                           rtol=1e-5, atol=1e-8)
+
+
+def test_jacobian_error_is_zero_for_the_plants_own_derivative():
+    truth = torch.randn(5, 4, 7)
+    net = torch.zeros(5, 4, 6, 7)
+    net[:, :, -1] = truth
+    scale = torch.rand(4, 7) + 0.5
+    assert torch.all(jacobian_error(net, truth, scale) == 0)
+    net[:, 1, 2, 3] = 2.0    # a dependence on an older row
+    error = jacobian_error(net, truth, scale)
+    assert torch.allclose(error[:, 1, 2, 3], 2.0 / scale[1, 3])
+    assert torch.count_nonzero(error) == 5
+
+
+def test_training_on_the_labels_makes_the_networks_derivative_the_plants(episode):
+    predictor = tiny_predictor(episode, seed=2)
+    branches = step_responses(episode, StepResponseConfig(count=80, horizon=4, first_row=3),
+                              seed=6)
+    index = PairIndex(np.array([(0, b) for b in range(len(branches))]))
+    data = PairTensors(predictor, [episode], [branches], index, 4, jacobians=True)
+    config = RolloutConfig(horizons=(4,) * 6, batch=8, lr=2e-2, pairs_per_epoch=60,
+                           validation_fraction=0.25, jacobian_weight=10.0)
+    scales = loss_scales(data, 4, predictor, config)
+    scale = torch.as_tensor(scales.jacobian, dtype=torch.float32)
+
+    def term(p):
+        net = network_jacobian(p.model, data.window)
+        return float(torch.mean(jacobian_error(net, data.jacobian, scale).pow(2).sum(dim=2)))
+    without = train_rollout(predictor, [episode], [branches], index,
+                            replace(config, jacobian_weight=0.0))[0]
+    with_labels = train_rollout(predictor, [episode], [branches], index, config)[0]
+    # The roll-out loss alone makes the derivative worse (as it did the shipped networks');
+    # with the labels it comes closer to the plant's than where it started.
+    assert term(without) > term(predictor)
+    assert term(with_labels) < 0.6 * term(predictor)
+    assert term(with_labels) < 0.2 * term(without)
+    # The term is part of the loss pair_losses reports, with its weight.
+    batch = torch.arange(len(data))
+    with torch.no_grad():
+        on = float(pair_losses(with_labels.model, data, batch, 4, scales, config,
+                               torch.device('cpu')))
+        off = float(pair_losses(with_labels.model, data, batch, 4, scales,
+                                replace(config, jacobian_weight=0.0), torch.device('cpu')))
+    assert on - off == pytest.approx(10.0 * term(with_labels), rel=1e-4)
