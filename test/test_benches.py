@@ -140,3 +140,23 @@ def test_errors_by_policy_bench_splits_the_held_out_pairs_by_episode_policy(tmp_
         assert [line.split(' | ')[2] for line in body] == [policy], result.stdout
         values = [float(v) for v in body[0].strip('| ').split(' | ')[3:]]
         assert len(values) == 13 and values[0] > 0 and all(v >= 0 for v in values[1:])
+
+
+@pytest.mark.slow
+def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
+    from greenhouse_ros.learning.dataset import generate_dataset, plan_scenarios
+    folder = tmp_path / 'mpc'
+    generate_dataset(plan_scenarios(['synthetic'], days=2.0)[:2], folder)
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_jacobian_fidelity.py'),
+                             '--data', str(folder), '--windows', '50'],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    body = [line for line in result.stdout.splitlines() if line.startswith('| ')
+            and '_default |' in line]
+    assert [line.split(' | ')[:2] for line in body] == [
+        [f'| {m}_default', o] for m in ('gru', 'lstm')
+        for o in ('dry weight', 'CO2', 'temperature', 'RH')]
+    for line in body:
+        cells = line.strip('| ').split(' | ')[2:]
+        pairs = [[float(v) for v in cell.split(' \\| ')] for cell in cells]
+        assert len(pairs) == 7 and all(v >= 0 for pair in pairs for v in pair)

@@ -11,7 +11,8 @@ from greenhouse_ros.learning.checkpoints import load_checkpoint, save_checkpoint
 from greenhouse_ros.learning.dataset import (Episode, load_dataset, load_step_responses,
                                              StepResponses, TARGETS)
 from greenhouse_ros.learning.networks import Architecture
-from greenhouse_ros.learning.rollout_training import (pair_split, rollout_rmse_pairs,
+from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, jacobian_markdown,
+                                                      pair_split, rollout_rmse_pairs,
                                                       RolloutConfig, train_rollout)
 from greenhouse_ros.learning.train import evaluate, fold_split, rollout_rmse, train, TrainConfig
 
@@ -209,8 +210,13 @@ def main(args: argparse.Namespace) -> int:
               + ' | '.join(f'{v:.4g}' for v in pairs['response']) + ' |')
         print('| that response itself, RMS | – | '
               + ' | '.join(f'{v:.4g}' for v in pairs['response_true_rms']) + ' |')
+    fidelity = jacobian_fidelity(predictor, episodes,
+                                 split.test[::max(1, len(split.test) // 2000)])
+    info['test_jacobian'] = fidelity
+    print('\n' + jacobian_markdown(fidelity))
     predictor.info = {**{k: v for k, v in predictor.info.items()
-                         if k not in ('input_response', 'rollout', 'rollout_earlier', 'init')},
+                         if k not in ('input_response', 'rollout', 'rollout_earlier', 'init',
+                                      'test_jacobian')},
                       **info}
     if not args.no_response_report:
         from greenhouse_ros.learning.neural_prediction import NeuralPrediction

@@ -87,6 +87,7 @@ def load_checkpoint(path: str | Path) -> Predictor:
         model.load_state_dict(state)
     except RuntimeError as error:
         raise ConfigError(f'{base}.pt does not match {meta_path}: {error}') from None
+    model.eval()   # loaded to predict: dropout off until a trainer says otherwise
     info = {k: v for k, v in meta.items() if k not in (
         'format', 'architecture', 'features', 'targets', 'feature_scaler', 'target_scaler')}
     return Predictor(model, MinMaxScaler.from_dict(meta['feature_scaler']),
@@ -127,4 +128,5 @@ def load_state_dict_file(path: str | Path, *, window: int, feature_scaler: MinMa
     state = _load_weights(Path(path))
     model = RecurrentPredictor(architecture_from_state_dict(state, window))
     model.load_state_dict(state)
+    model.eval()
     return Predictor(model, feature_scaler, target_scaler, FEATURES, {'source': str(path)})

@@ -451,3 +451,48 @@ def _branch_window(data: PairTensors) -> torch.Tensor:
     window = data.window.clone()
     window[:, -1, U_COLUMNS] = data.branch_u0
     return window
+
+
+JACOBIAN_LABELS = ('u_co2', 'u_vent', 'u_heat', 'y_dw', 'y_co2', 'y_temp', 'y_rh')
+
+
+def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDArray[np.int64],
+                      *, batch: int = 512) -> dict[str, object]:
+    """How the network's one-step derivative compares with the plant's at windows `index`
+    ((episode, t) pairs, the window ending at t, as `train.fold_split`): per output (rows:
+    dry weight, CO2, temperature, RH) and window column (`JACOBIAN_LABELS`), the RMS error of
+    the last row's derivative and the RMS of the older rows' summed derivative (the effect
+    of a change held over the whole window that the plant does not have), both over
+    `jacobian_scales` of the plant's derivative at those windows (1: an error as large as the
+    derivative itself)."""
+    window = predictor.architecture.window
+    scale = predictor.feature_scaler
+    features = {int(e): episodes[int(e)].features() for e in np.unique(index[:, 0])}
+    windows = np.stack([features[int(e)][t - window + 1:t + 1] for e, t in index])
+    last = windows[:, -1]
+    _, physical = one_step_jacobians(last[:, Y_COLUMNS], last[:, U_COLUMNS], last[:, D_COLUMNS])
+    truth = scaled_jacobians(physical, scale.high - scale.low,
+                             predictor.target_scaler.high - predictor.target_scaler.low)
+    scales = jacobian_scales(truth)
+    model = predictor.model.eval()
+    nets = [network_jacobian(model, torch.as_tensor(scale.transform(windows[i:i + batch]),
+                                                    dtype=torch.float32)).double().numpy()
+            for i in range(0, len(windows), batch)]
+    net = np.concatenate(nets)
+    last_error = np.sqrt(np.mean((net[:, :, -1] - truth) ** 2, axis=0)) / scales
+    older = np.sqrt(np.mean(net[:, :, :-1].sum(axis=2) ** 2, axis=0)) / scales
+    return {'windows': int(len(index)), 'columns': list(JACOBIAN_LABELS),
+            'last_row_error': last_error.tolist(), 'older_rows_effect': older.tolist()}
+
+
+def jacobian_markdown(fidelity: dict[str, object]) -> str:
+    """The inputs' block of `jacobian_fidelity` as a Markdown table."""
+    last = np.asarray(fidelity['last_row_error'])
+    older = np.asarray(fidelity['older_rows_effect'])
+    lines = [f"one-step derivative by each input vs the plant's ({fidelity['windows']} held-out "
+             'windows; error / size of the true derivative, last row | older rows)', '',
+             '| output | ' + ' | '.join(JACOBIAN_LABELS[:3]) + ' |', '|---|' + '---:|' * 3]
+    for o, name in enumerate(('dry weight', 'CO2', 'temperature', 'RH')):
+        lines.append(f'| {name} | ' + ' | '.join(f'{last[o, c]:.2f} \\| {older[o, c]:.2f}'
+                                                 for c in range(3)) + ' |')
+    return '\n'.join(lines)

@@ -151,3 +151,27 @@ def test_training_on_the_labels_makes_the_networks_derivative_the_plants(episode
         off = float(pair_losses(with_labels.model, data, batch, 4, scales,
                                 replace(config, jacobian_weight=0.0), torch.device('cpu')))
     assert on - off == pytest.approx(10.0 * term(with_labels), rel=1e-4)
+
+
+def test_fidelity_is_zero_on_older_rows_for_a_one_row_window_and_matches_its_parts(episode):
+    from greenhouse_ros.learning.rollout_training import jacobian_fidelity
+    index = np.array([(0, t) for t in range(5, 150, 7)])
+    one_row = jacobian_fidelity(tiny_predictor(episode, seed=3, window=1), [episode], index)
+    assert np.all(np.asarray(one_row['older_rows_effect']) == 0)
+    predictor = tiny_predictor(episode, seed=3, window=3)
+    got = jacobian_fidelity(predictor, [episode], index)
+    features = episode.features()
+    windows = np.stack([features[t - 2:t + 1] for _, t in index])
+    _, physical = one_step_jacobians(windows[:, -1, 3:7], windows[:, -1, :3], windows[:, -1, 7:])
+    fs, ts = predictor.feature_scaler, predictor.target_scaler
+    truth = scaled_jacobians(physical, fs.high - fs.low, ts.high - ts.low)
+    net = network_jacobian(predictor.model, torch.as_tensor(fs.transform(windows),
+                                                            dtype=torch.float32)).double().numpy()
+    scales = jacobian_scales(truth)
+    np.testing.assert_allclose(got['last_row_error'],
+                               np.sqrt(np.mean((net[:, :, -1] - truth) ** 2, 0)) / scales,
+                               rtol=1e-6)
+    np.testing.assert_allclose(got['older_rows_effect'],
+                               np.sqrt(np.mean(net[:, :, :2].sum(2) ** 2, 0)) / scales,
+                               rtol=1e-6)
+    assert got['windows'] == len(index) and got['columns'][0] == 'u_co2'

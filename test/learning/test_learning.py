@@ -100,6 +100,7 @@ def test_checkpoint_round_trip_and_foreign_state_dict(tmp_path):
     weights, meta = save_checkpoint(predictor, tmp_path / 'lstm6')
     assert json.loads(meta.read_text())['features'] == list(FEATURES)
     back = load_checkpoint(tmp_path / 'lstm6')
+    assert not back.model.training   # dropout off: a loaded model is called as it predicts
     x = np.stack([episodes[0].features()[:6]] * 3)
     np.testing.assert_allclose(back.predict(x), predictor.predict(x), rtol=1e-6)
     assert back.info['note'] == 'test'

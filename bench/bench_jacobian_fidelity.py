@@ -1,0 +1,58 @@
+"""How far a network's one-step derivative is from the plant's, per output and window column.
+
+Usage: python bench/bench_jacobian_fidelity.py --data DIR [DIR ...] [--checkpoint PATH ...]
+       [--fold 9] [--windows 2000]
+For each checkpoint (default: the shipped GRU and LSTM), at up to --windows windows of the
+held-out fold of the datasets (as `train` holds it out), the network's derivative of y(t+1) by
+each u and y of the window against van Henten's exact one (`learning.jacobians`): the error of
+the last row's derivative, and the effect that a change held over the older rows has (the plant
+has none), both over the size of the true derivative (`rollout_training.jacobian_scales`). The
+neural MPC's QP sees the network only through this derivative, so this is the model error that
+the optimiser acts on, one step at a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from greenhouse_ros.cli.train import load_data
+from greenhouse_ros.learning.checkpoints import load_checkpoint
+from greenhouse_ros.learning.default_models import load_default
+from greenhouse_ros.learning.rollout_training import JACOBIAN_LABELS, jacobian_fidelity
+from greenhouse_ros.learning.train import fold_split
+
+OUTPUTS = ('dry weight', 'CO2', 'temperature', 'RH')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--data', type=Path, nargs='+', required=True)
+    parser.add_argument('--checkpoint', nargs='+', default=[],
+                        help='checkpoints without suffix (default: the shipped GRU and LSTM)')
+    parser.add_argument('--fold', type=int, default=9)
+    parser.add_argument('--windows', type=int, default=2000)
+    args = parser.parse_args()
+    models = ([(Path(c).name, load_checkpoint(c)) for c in args.checkpoint]
+              or [(f'{a}_default', load_default(a)) for a in ('gru', 'lstm')])
+    episodes, _ = load_data(args.data)
+    print('error / size of the true derivative: last row | older rows '
+          f'(held-out fold {args.fold} of {", ".join(d.name for d in args.data)})\n')
+    print('| model | output | ' + ' | '.join(JACOBIAN_LABELS) + ' |')
+    print('|---|---|' + '---:|' * len(JACOBIAN_LABELS))
+    for name, predictor in models:
+        test = fold_split(episodes, predictor.architecture.window, args.fold).test
+        if not len(test):
+            raise SystemExit(f'--data: fold {args.fold} holds no window of '
+                             f'{predictor.architecture.window} steps')
+        fidelity = jacobian_fidelity(predictor, episodes,
+                                     test[::max(1, len(test) // args.windows)])
+        for o, output in enumerate(OUTPUTS):
+            cells = [f"{fidelity['last_row_error'][o][c]:.2f} \\| "
+                     f"{fidelity['older_rows_effect'][o][c]:.2f}"
+                     for c in range(len(JACOBIAN_LABELS))]
+            print(f'| {name} | {output} | ' + ' | '.join(cells) + ' |', flush=True)
+
+
+if __name__ == '__main__':
+    main()
