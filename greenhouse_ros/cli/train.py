@@ -11,6 +11,7 @@ from greenhouse_ros.learning.checkpoints import load_checkpoint, save_checkpoint
 from greenhouse_ros.learning.dataset import (Episode, load_dataset, load_step_responses,
                                              StepResponses, TARGETS)
 from greenhouse_ros.learning.networks import Architecture
+from greenhouse_ros.learning.jacobian_training import JacobianConfig, train_jacobian
 from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, jacobian_markdown,
                                                       pair_split, rollout_rmse_pairs,
                                                       RolloutConfig, train_rollout)
@@ -67,6 +68,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='start from this checkpoint (its scalers and architecture) and '
                              'skip the one-step phase')
     add_training_arguments(parser)
+    jacobian = parser.add_argument_group(
+        'Jacobian phase', 'after the one-step phase (or from --init), before the roll-out: one '
+        "step ahead with the plant's exact one-step derivative as a label (what the neural "
+        "MPC's QP sees of the network)")
+    jacobian.add_argument('--jacobian-steps', type=int, default=0,
+                          help='optimiser steps (0: no Jacobian phase)')
+    jacobian.add_argument('--jacobian-lr', type=float, default=JacobianConfig.lr,
+                          help='first learning rate, annealed to 0 along a cosine')
+    jacobian.add_argument('--jacobian-batch', type=int, default=JacobianConfig.batch)
+    jacobian.add_argument('--jacobian-phase-weight', type=float, default=JacobianConfig.weight,
+                          help='weight of the Jacobian term beside the one-step error')
+    jacobian.add_argument('--jacobian-windows', type=int, default=JacobianConfig.windows,
+                          help='training windows drawn for the phase')
     rollout = parser.add_argument_group(
         'roll-out phase', 'after the one-step phase (or from --init): the loss along the '
         "MPC's own autoregressive roll-out, on the datasets' step responses")
@@ -160,6 +174,30 @@ def main(args: argparse.Namespace) -> int:
             earlier.append(init.info['rollout'])
         if earlier:
             info['rollout_earlier'] = earlier
+        if 'jacobian_phase' in init.info:   # kept unless this run has its own
+            info['jacobian_phase'] = init.info['jacobian_phase']
+    if args.jacobian_steps:
+        jacobian_config = JacobianConfig(
+            steps=args.jacobian_steps, batch=args.jacobian_batch, lr=args.jacobian_lr,
+            weight=args.jacobian_phase_weight, windows=args.jacobian_windows, seed=args.seed,
+            device=args.device, threads=args.threads)
+        with tqdm(total=jacobian_config.steps, unit='step', file=sys.stderr,
+                  mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
+            def jacobian_progress(step: int, one_step: float, jacobian: float) -> None:
+                bar.set_postfix(one_step=f'{one_step:.4f}', jacobian=f'{jacobian:.3f}',
+                                refresh=False)
+                bar.update(step - bar.n)
+            predictor, jacobian_history = train_jacobian(predictor, episodes, split.train,
+                                                         jacobian_config,
+                                                         progress=jacobian_progress)
+        info['jacobian_phase'] = {'config': vars(jacobian_config),
+                                  'history': vars(jacobian_history)}
+        print(f'Jacobian phase: {jacobian_config.steps} steps of {jacobian_config.batch} '
+              f'windows in {jacobian_history.seconds:.0f} s; held-out terms one-step '
+              f'{jacobian_history.validation_one_step[0]:.4f} -> '
+              f'{jacobian_history.validation_one_step[-1]:.4f}, Jacobian '
+              f'{jacobian_history.validation_jacobian[0]:.3f} -> '
+              f'{jacobian_history.validation_jacobian[-1]:.3f}\n')
     if args.rollout_horizons:
         rollout_config = RolloutConfig(
             horizons=tuple(args.rollout_horizons), batch=args.rollout_batch, lr=args.rollout_lr,
@@ -216,7 +254,7 @@ def main(args: argparse.Namespace) -> int:
     print('\n' + jacobian_markdown(fidelity))
     predictor.info = {**{k: v for k, v in predictor.info.items()
                          if k not in ('input_response', 'rollout', 'rollout_earlier', 'init',
-                                      'test_jacobian')},
+                                      'test_jacobian', 'jacobian_phase')},
                       **info}
     if not args.no_response_report:
         from greenhouse_ros.learning.neural_prediction import NeuralPrediction

@@ -175,3 +175,39 @@ def test_fidelity_is_zero_on_older_rows_for_a_one_row_window_and_matches_its_par
                                np.sqrt(np.mean(net[:, :, :2].sum(2) ** 2, 0)) / scales,
                                rtol=1e-6)
     assert got['windows'] == len(index) and got['columns'][0] == 'u_co2'
+
+
+def test_the_jacobian_phase_brings_the_derivative_to_the_plants_and_keeps_one_step(episode):
+    from greenhouse_ros.errors import ConfigError
+    from greenhouse_ros.learning.jacobian_training import (JacobianConfig, LabelledWindows,
+                                                           phase_terms, train_jacobian)
+    from greenhouse_ros.learning.train import windows
+    predictor = tiny_predictor(episode, seed=4)
+    index = windows([episode], 3)
+    config = JacobianConfig(steps=150, batch=32, lr=1e-2, weight=1.0, windows=len(index))
+    trained, history = train_jacobian(predictor, [episode], index, config)
+    assert history.step == list(range(0, 151, 15))
+    assert history.validation_jacobian[-1] < 0.5 * history.validation_jacobian[0]
+    assert history.validation_one_step[-1] < history.validation_one_step[0]
+    # The terms as defined, on every window, before and after.
+    data = LabelledWindows(predictor, [episode], index)
+    change = torch.tensor(predictor.architecture.change_scale, dtype=torch.float32)
+    scale = torch.as_tensor(jacobian_scales(data.jacobian.double().numpy()), dtype=torch.float32)
+    everything = torch.arange(len(data))
+    with torch.no_grad():
+        before = phase_terms(predictor.model, data, everything, change, scale,
+                             create_graph=False)
+        after = phase_terms(trained.model, data, everything, change, scale, create_graph=False)
+    assert float(after[1]) < 0.5 * float(before[1])
+    with torch.no_grad():
+        by_hand = torch.mean(((predictor.model(data.x) - data.y) / change) ** 2)
+    assert float(before[0]) == pytest.approx(float(by_hand), rel=1e-6)
+    assert trained.feature_scaler is predictor.feature_scaler and not trained.model.training
+    with pytest.raises(ConfigError, match='steps'):
+        JacobianConfig(steps=0)
+    # Without a change scale the one-step change's own size in the windows takes its place.
+    plain = Predictor(RecurrentPredictor(Architecture(arch='gru', window=3, hidden=2,
+                                                      layers=1, head=2)),
+                      predictor.feature_scaler, predictor.target_scaler)
+    _, plain_history = train_jacobian(plain, [episode], index, replace(config, steps=20))
+    assert all(np.isfinite(plain_history.validation_one_step))

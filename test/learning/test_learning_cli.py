@@ -68,6 +68,22 @@ def test_rollout_training_from_step_responses_and_the_response_report(tiny_datas
     response = meta['input_response']
     assert 0 <= response['sign_agreement'] <= 1 and 'dw_co2_day_3h' in response['key_errors']
     assert len(response['pairs']) == 2 * 2 * 3 * 4   # day/night x horizons x inputs x outputs
+    # The Jacobian phase: before the roll-out, recorded, and kept by a later fine-tuning.
+    third = tmp_path / 'jacobian'
+    result = run('train', '--data', str(tiny_dataset), '--init', str(first), '--fold', '0',
+                 '--jacobian-steps', '20', '--jacobian-windows', '100', '--jacobian-batch', '16',
+                 '--out', str(third), '--no-response-report')
+    assert 'Jacobian phase: 20 steps of 16 windows' in result.stdout
+    assert "one-step derivative by each input vs the plant's" in result.stdout
+    meta = json.loads(third.with_suffix('.json').read_text())
+    assert meta['jacobian_phase']['history']['step'][-1] == 20
+    assert len(meta['test_jacobian']['last_row_error']) == 4
+    fourth = tmp_path / 'after'
+    run('train', '--data', str(tiny_dataset), '--init', str(third), '--fold', '0',
+        '--rollout-horizons', '8', '--pairs-per-epoch', '20', '--out', str(fourth),
+        '--no-response-report')
+    meta = json.loads(fourth.with_suffix('.json').read_text())
+    assert meta['jacobian_phase']['config']['steps'] == 20 and 'rollout' in meta
     wrong = subprocess.run([EXE, 'train', '--data', str(tiny_dataset), '--init', str(first),
                             '--window', '6', '--out', str(tmp_path / 'x')],
                            capture_output=True, text=True, timeout=600)

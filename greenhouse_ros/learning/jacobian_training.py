@@ -1,0 +1,185 @@
+"""The Jacobian phase: one step ahead, with the plant's exact one-step derivative as a label.
+
+The neural MPC's QP sees the network through its derivative alone: how y(t+1) moves with each
+planned u and predicted y of the window. The one-step and roll-out losses fit values, and leave
+that derivative wrong where the data cannot tell (the shipped networks put most of an input's
+effect on the window's older rows, where the plant has none, and get dry weight's derivative
+by the inputs wrong by 2-4 times its size: `bench/bench_jacobian_fidelity.py`). This phase fits
+both at once on windows of the training part: the one-step error in units of each output's
+change scale, plus `weight` times the Jacobian term of `rollout_training` (the last row's
+derivative against `learning.jacobians`, zero on the older rows, each entry over the size of
+its true value). One Jacobian costs one backward pass per output, so many windows are cheap
+beside the roll-out's 24 stages.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+import torch
+
+from greenhouse_ros.errors import require
+from greenhouse_ros.learning.checkpoints import Predictor
+from greenhouse_ros.learning.dataset import Episode
+from greenhouse_ros.learning.jacobians import one_step_jacobians, scaled_jacobians
+from greenhouse_ros.learning.networks import RecurrentPredictor
+from greenhouse_ros.learning.rollout_training import (D_COLUMNS, jacobian_error,
+                                                      jacobian_scales, network_jacobian,
+                                                      U_COLUMNS, Y_COLUMNS)
+from greenhouse_ros.learning.train import _device
+
+
+@dataclass(frozen=True)
+class JacobianConfig:
+    """Settings of the Jacobian phase."""
+
+    steps: int = 3000
+    """Optimiser steps."""
+    batch: int = 128
+    """Windows per step."""
+    lr: float = 1e-3
+    """Adam's first learning rate, annealed to zero along a cosine over `steps`."""
+    weight: float = 1.0
+    """Weight of the Jacobian term beside the one-step error."""
+    windows: int = 60_000
+    """Training windows drawn once (without replacement where there are enough)."""
+    validation_fraction: float = 0.05
+    """Part of the drawn windows held out to report the terms."""
+    gradient_clip: float = 1.0
+    seed: int = 0
+    device: str = 'auto'
+    threads: int = 0
+    """torch threads (0: torch's default)."""
+
+    def __post_init__(self) -> None:
+        require(self.steps >= 1, 'steps', self.steps, '>= 1')
+        require(self.batch >= 1, 'batch', self.batch, '>= 1')
+        require(self.lr > 0, 'lr', self.lr, '> 0')
+        require(self.weight >= 0, 'weight', self.weight, '>= 0')
+        require(self.windows >= 2, 'windows', self.windows, '>= 2')
+        require(0 < self.validation_fraction < 0.5, 'validation_fraction',
+                self.validation_fraction, 'in (0, 0.5)')
+
+
+@dataclass
+class JacobianHistory:
+    step: list[int] = field(default_factory=list)
+    """Where the validation terms were taken (every tenth of the steps)."""
+    validation_one_step: list[float] = field(default_factory=list)
+    validation_jacobian: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+class LabelledWindows:
+    """Scaled windows (n, L, 11), their scaled targets y(t+1) (n, 4) and the plant's scaled
+    one-step Jacobians (n, 4, 7), for windows `index` ((episode, t): the window ends at t)."""
+
+    def __init__(self, predictor: Predictor, episodes: list[Episode],
+                 index: NDArray[np.int64]):
+        window = predictor.architecture.window
+        features = {int(e): episodes[int(e)].features() for e in np.unique(index[:, 0])}
+        raw = np.stack([features[int(e)][t - window + 1:t + 1] for e, t in index])
+        target = np.stack([episodes[int(e)].y[t + 1] for e, t in index])
+        last = raw[:, -1]
+        _, physical = one_step_jacobians(last[:, Y_COLUMNS], last[:, U_COLUMNS],
+                                         last[:, D_COLUMNS])
+        fs, ts = predictor.feature_scaler, predictor.target_scaler
+
+        def tensor(a: NDArray[np.float64]) -> torch.Tensor:
+            return torch.as_tensor(a, dtype=torch.float32)
+        self.x = tensor(fs.transform(raw))
+        self.y = tensor(ts.transform(target))
+        self.jacobian = tensor(scaled_jacobians(physical, fs.high - fs.low, ts.high - ts.low))
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+
+def phase_terms(model: RecurrentPredictor, data: LabelledWindows, batch: torch.Tensor,
+                change: torch.Tensor, scale: torch.Tensor, *, create_graph: bool
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(one-step error, Jacobian term) on the windows `batch`: the mean squared one-step
+    error in units of `change` (4,) and the mean over outputs and columns of the squared
+    Jacobian error summed over the window's rows, over `scale` (4, 7)."""
+    x = data.x[batch]
+    one_step = torch.mean(((model(x) - data.y[batch]) / change) ** 2)
+    with torch.enable_grad():
+        net = network_jacobian(model, x, create_graph=create_graph)
+    jacobian = torch.mean(jacobian_error(net, data.jacobian[batch], scale).pow(2).sum(dim=2))
+    return one_step, jacobian
+
+
+def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray[np.int64],
+                   config: JacobianConfig, *,
+                   progress: Callable[[int, float, float], None] | None = None
+                   ) -> tuple[Predictor, JacobianHistory]:
+    """Fine-tune `predictor` (a copy; scalers and architecture kept) on the training windows
+    `index` with the Jacobian phase's loss (the one-step error in units of the architecture's
+    change scale, or of the one-step change's standard deviation in the windows without one). progress(step, one_step, jacobian) every 25
+    steps (running means)."""
+    torch.manual_seed(config.seed)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    rng = np.random.default_rng(config.seed)
+    device = _device(config.device)
+    require(len(index) >= 2, 'windows', len(index), '>= 2 training windows')
+    drawn = index[np.sort(rng.choice(len(index), min(config.windows, len(index)),
+                                     replace=False))]
+    order = rng.permutation(len(drawn))
+    n_val = max(1, int(round(len(drawn) * config.validation_fraction)))
+    data = LabelledWindows(predictor, episodes, drawn[np.sort(order[n_val:])])
+    val = LabelledWindows(predictor, episodes, drawn[np.sort(order[:n_val])])
+    if predictor.architecture.change_scale is not None:
+        change = torch.tensor(predictor.architecture.change_scale, dtype=torch.float32)
+    else:   # the one-step change's own size in these windows (scaled units)
+        change = torch.std(data.y - data.x[:, -1, Y_COLUMNS], dim=0).clamp_min(1e-9)
+    scale = torch.as_tensor(jacobian_scales(data.jacobian.double().numpy()),
+                            dtype=torch.float32)
+    model = RecurrentPredictor(predictor.architecture)
+    model.load_state_dict(predictor.model.state_dict())
+    model = model.to(device).eval()   # no dropout: the MPC's network has none
+    for tensors in (data, val):
+        tensors.x, tensors.y, tensors.jacobian = (t.to(device) for t in
+                                                  (tensors.x, tensors.y, tensors.jacobian))
+    change, scale = change.to(device), scale.to(device)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, config.steps)
+    history = JacobianHistory()
+    every = max(1, config.steps // 10)
+    running = [0.0, 0.0]
+    t0 = time.perf_counter()
+
+    def validate(step: int) -> None:
+        with torch.no_grad():
+            terms = [phase_terms(model, val, torch.arange(i, min(i + 512, len(val))), change,
+                                 scale, create_graph=False) for i in range(0, len(val), 512)]
+        history.step.append(step)
+        history.validation_one_step.append(float(np.mean([float(t[0]) for t in terms])))
+        history.validation_jacobian.append(float(np.mean([float(t[1]) for t in terms])))
+    validate(0)
+    for step in range(1, config.steps + 1):
+        batch = torch.as_tensor(rng.choice(len(data), min(config.batch, len(data)),
+                                           replace=False))
+        optimiser.zero_grad()
+        one_step, jacobian = phase_terms(model, data, batch, change, scale, create_graph=True)
+        (one_step + config.weight * jacobian).backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
+        optimiser.step()
+        scheduler.step()
+        running = [0.9 * running[0] + 0.1 * float(one_step.detach()),
+                   0.9 * running[1] + 0.1 * float(jacobian.detach())]
+        if progress is not None and step % 25 == 0:
+            progress(step, *running)
+        if step % every == 0 or step == config.steps:
+            validate(step)
+    history.seconds = time.perf_counter() - t0
+    model = model.to('cpu').eval()
+    if not all(math.isfinite(v) for v in history.validation_jacobian):
+        raise FloatingPointError('the Jacobian phase diverged (non-finite validation terms)')
+    return Predictor(model, predictor.feature_scaler, predictor.target_scaler,
+                     predictor.features, dict(predictor.info)), history
