@@ -10,8 +10,8 @@ from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.checkpoints import load_checkpoint, save_checkpoint
 from greenhouse_ros.learning.dataset import (Episode, load_dataset, load_step_responses,
                                              StepResponses, TARGETS)
-from greenhouse_ros.learning.networks import Architecture
 from greenhouse_ros.learning.jacobian_training import JacobianConfig, train_jacobian
+from greenhouse_ros.learning.networks import Architecture
 from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, jacobian_markdown,
                                                       pair_split, rollout_rmse_pairs,
                                                       RolloutConfig, train_rollout)

@@ -120,8 +120,8 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
                    ) -> tuple[Predictor, JacobianHistory]:
     """Fine-tune `predictor` (a copy; scalers and architecture kept) on the training windows
     `index` with the Jacobian phase's loss (the one-step error in units of the architecture's
-    change scale, or of the one-step change's standard deviation in the windows without one). progress(step, one_step, jacobian) every 25
-    steps (running means)."""
+    change scale, or of the one-step change's standard deviation in the windows without one).
+    progress(step, one_step, jacobian) every 25 steps (running means)."""
     torch.manual_seed(config.seed)
     if config.threads:
         torch.set_num_threads(config.threads)

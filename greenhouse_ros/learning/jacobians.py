@@ -48,8 +48,9 @@ def one_step_jacobians(y: NDArray[np.float64], u: NDArray[np.float64], d: NDArra
         return np.empty((0, 4)), np.empty((0, 4, 7))
     f = one_step_jacobian_function(params).map(n)
     y_next, jac = f(y.T, u.T, d.T)
-    jac = np.asarray(jac).reshape(4, n, 7).transpose(1, 0, 2)
-    return np.asarray(y_next).T, jac
+    # The map puts the n Jacobians side by side: (4, 7 n).
+    per_row = np.asarray(jac).reshape(4, n, 7).transpose(1, 0, 2)
+    return np.asarray(y_next).T, per_row
 
 
 def scaled_jacobians(jacobian: NDArray[np.float64], feature_span: NDArray[np.float64],

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
+from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import (plan_scenarios, run_episode, step_responses,
                                              StepResponseConfig)
 from greenhouse_ros.learning.jacobians import one_step_jacobians, scaled_jacobians
-from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
 from greenhouse_ros.learning.rollout_training import (jacobian_error, jacobian_scales,
                                                       loss_scales, network_jacobian, pair_losses,
