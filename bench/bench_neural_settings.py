@@ -5,12 +5,14 @@ Usage: python bench/bench_neural_settings.py --controller gru --horizon 24 --sce
 `--controller van_henten` runs the same solver settings with the van Henten model inside: the
 neural MPC's ceiling with a perfect model (what its solver and back-off alone cost).
 Each SETTING is '-' (the defaults, NEURAL_MPC) or comma-separated key=value pairs of
-MPCConfig fields, plus night_low, day_low and rh_max for the planned bounds, and
+MPCConfig fields, plus night_low, day_low, night_high, day_high, co2_max and rh_max for the
+planned bounds (the scores keep the SPEC's), and
 tighten_temp=FIRST:LAST, tighten_rh=FIRST:LAST and tighten_profile=sqrt|linear for the margins
 along the horizon (BoundTightening), e.g. 'move_weight=10' or
 'tighten_temp=0:0,tighten_rh=0:0' (no back-off). Prints one line of
 scores per setting, with the fallback share (a failed solve, e.g. a real-time iteration that
-took no step, counts there). The README's back-off and move_weight tables come from it.
+took no step, counts there) and the upper-bound violations. The README's back-off and
+move_weight tables come from it.
 """
 
 import argparse
@@ -22,7 +24,8 @@ from greenhouse_ros.scenarios import load_scenario
 from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_controller, NEURAL_MPC
 
-BOUND_KEYS = ('night_low', 'day_low', 'rh_max', 'tighten_temp', 'tighten_rh', 'tighten_profile')
+BOUND_KEYS = ('night_low', 'day_low', 'night_high', 'day_high', 'co2_max', 'rh_max',
+              'tighten_temp', 'tighten_rh', 'tighten_profile')
 
 
 def config_from(setting: str) -> MPCConfig:
@@ -32,8 +35,10 @@ def config_from(setting: str) -> MPCConfig:
     pairs = dict(item.split('=', 1) for item in setting.split(','))
     b = NEURAL_MPC.bounds
     bounds = replace(b, night_temp_c=(float(pairs.pop('night_low', b.night_temp_c[0])),
-                                      b.night_temp_c[1]),
-                     day_temp_c=(float(pairs.pop('day_low', b.day_temp_c[0])), b.day_temp_c[1]),
+                                      float(pairs.pop('night_high', b.night_temp_c[1]))),
+                     day_temp_c=(float(pairs.pop('day_low', b.day_temp_c[0])),
+                                 float(pairs.pop('day_high', b.day_temp_c[1]))),
+                     co2_max_ppm=float(pairs.pop('co2_max', b.co2_max_ppm)),
                      rh_max_pct=float(pairs.pop('rh_max', b.rh_max_pct)))
     t = NEURAL_MPC.tightening
 
@@ -81,7 +86,9 @@ def main() -> None:
                                          mpc_config=config, checkpoint=args.checkpoint)
         s = score(run_closed_loop(controller, weather, forecast_steps=args.horizon))
         print(f'{setting:40s} EPI {s.epi_hfl_m2:.3f} temp {s.temp_violation_pct:5.2f} % '
-              f'hum {s.hum_violation_pct:5.2f} % heating {s.heating_kwh_m2:6.2f} kWh m-2 '
+              f'hum {s.hum_violation_pct:5.2f} % too hot {s.temp_high_violation_pct:5.2f} % '
+              f'CO2 > max {s.co2_high_violation_pct:5.2f} % '
+              f'heating {s.heating_kwh_m2:6.2f} kWh m-2 '
               f'DM {s.dry_matter_g_m2:6.2f} g m-2 fallbacks {s.fallback_pct:5.1f} % '
               f'median {s.solve_time_median_ms:4.0f} ms', flush=True)
 

@@ -117,6 +117,9 @@ def test_settings_bench_reads_margins_along_the_horizon():
     assert config.bounds == settings.NEURAL_MPC.bounds   # the scored bounds are untouched
     none = settings.config_from('tighten_temp=0:0,tighten_rh=0:0,move_weight=10')
     assert none.tightening == BoundTightening() and none.move_weight == 10.0
+    upper = settings.config_from('day_high=19.5,night_high=14.5,co2_max=980')
+    assert upper.bounds.day_temp_c == (15.0, 19.5) and upper.bounds.night_temp_c == (10.0, 14.5)
+    assert upper.bounds.co2_max_ppm == 980.0 and upper.tightening == settings.NEURAL_MPC.tightening
     assert settings.config_from('-') == settings.NEURAL_MPC
     with pytest.raises(SystemExit, match=r"unknown \['tighten'\]"):
         settings.config_from('tighten=1')
