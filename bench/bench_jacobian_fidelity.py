@@ -19,7 +19,8 @@ from pathlib import Path
 from greenhouse_ros.cli.train import load_data
 from greenhouse_ros.learning.checkpoints import load_checkpoint
 from greenhouse_ros.learning.default_models import load_default
-from greenhouse_ros.learning.rollout_training import jacobian_fidelity, JACOBIAN_LABELS
+from greenhouse_ros.learning.jacobians import JACOBIAN_LABELS
+from greenhouse_ros.learning.rollout_training import jacobian_fidelity
 from greenhouse_ros.learning.train import fold_split
 
 OUTPUTS = ('dry weight', 'CO2', 'temperature', 'RH')

@@ -26,12 +26,11 @@ import torch
 from greenhouse_ros.errors import require
 from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import Episode
-from greenhouse_ros.learning.jacobians import one_step_jacobians, scaled_jacobians
+from greenhouse_ros.learning.jacobians import plant_labels
 from greenhouse_ros.learning.networks import RecurrentPredictor
-from greenhouse_ros.learning.rollout_training import (D_COLUMNS, jacobian_error,
-                                                      jacobian_scales, network_jacobian,
-                                                      U_COLUMNS, Y_COLUMNS)
-from greenhouse_ros.learning.train import _device
+from greenhouse_ros.learning.rollout_training import (jacobian_error, jacobian_scales,
+                                                      network_jacobian, Y_COLUMNS)
+from greenhouse_ros.learning.train import _device, _rows
 
 
 @dataclass(frozen=True)
@@ -81,20 +80,14 @@ class LabelledWindows:
 
     def __init__(self, predictor: Predictor, episodes: list[Episode],
                  index: NDArray[np.int64]):
-        window = predictor.architecture.window
-        features = {int(e): episodes[int(e)].features() for e in np.unique(index[:, 0])}
-        raw = np.stack([features[int(e)][t - window + 1:t + 1] for e, t in index])
-        target = np.stack([episodes[int(e)].y[t + 1] for e, t in index])
-        last = raw[:, -1]
-        _, physical = one_step_jacobians(last[:, Y_COLUMNS], last[:, U_COLUMNS],
-                                         last[:, D_COLUMNS])
+        raw, target, _ = _rows(episodes, index, predictor.architecture.window)
         fs, ts = predictor.feature_scaler, predictor.target_scaler
 
         def tensor(a: NDArray[np.float64]) -> torch.Tensor:
             return torch.as_tensor(a, dtype=torch.float32)
         self.x = tensor(fs.transform(raw))
         self.y = tensor(ts.transform(target))
-        self.jacobian = tensor(scaled_jacobians(physical, fs.high - fs.low, ts.high - ts.low))
+        self.jacobian = tensor(plant_labels(raw[:, -1], fs, ts))
 
     def __len__(self) -> int:
         return int(self.x.shape[0])
@@ -151,7 +144,7 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, config.steps)
     history = JacobianHistory()
     every = max(1, config.steps // 10)
-    running = [0.0, 0.0]
+    running: list[float] | None = None
     t0 = time.perf_counter()
 
     def validate(step: int) -> None:
@@ -171,8 +164,8 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
         optimiser.step()
         scheduler.step()
-        running = [0.9 * running[0] + 0.1 * float(one_step.detach()),
-                   0.9 * running[1] + 0.1 * float(jacobian.detach())]
+        now = [float(one_step.detach()), float(jacobian.detach())]
+        running = now if running is None else [0.9 * r + 0.1 * v for r, v in zip(running, now)]
         if progress is not None and step % 25 == 0:
             progress(step, *running)
         if step % every == 0 or step == config.steps:

@@ -16,6 +16,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from greenhouse_ros.learning.dataset import FEATURES
+from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.plant.integrate import rk4, STEP_S
 from greenhouse_ros.plant.params import VanHentenParams
 from greenhouse_ros.plant.van_henten import CASADI, DEFAULT_PARAMS, output, state_from_output
@@ -23,6 +25,7 @@ from greenhouse_ros.plant.van_henten import CASADI, DEFAULT_PARAMS, output, stat
 JACOBIAN_COLUMNS = slice(0, 7)
 """The window columns the labels cover, in FEATURES order: u (3) then y (4); the weather's
 columns are the MPC's parameters, not its decision variables."""
+JACOBIAN_LABELS = FEATURES[JACOBIAN_COLUMNS]
 
 
 def one_step_jacobian_function(params: VanHentenParams = DEFAULT_PARAMS, *,
@@ -61,3 +64,14 @@ def scaled_jacobians(jacobian: NDArray[np.float64], feature_span: NDArray[np.flo
     columns = np.asarray(feature_span, dtype=float)[JACOBIAN_COLUMNS]
     return (np.asarray(jacobian, dtype=float) * columns[None, None, :]
             / np.asarray(target_span, dtype=float)[None, :, None])
+
+
+def plant_labels(rows: NDArray[np.float64], feature_scaler: MinMaxScaler,
+                 target_scaler: MinMaxScaler,
+                 params: VanHentenParams = DEFAULT_PARAMS) -> NDArray[np.float64]:
+    """The plant's dy(t+1)/d[u, y] (n, 4, 7) in a network's scaled units at the windows' last
+    rows `rows` (n, 11: physical, FEATURES order)."""
+    rows = np.asarray(rows, dtype=float)
+    _, physical = one_step_jacobians(rows[:, 3:7], rows[:, 0:3], rows[:, 7:11], params)
+    return scaled_jacobians(physical, feature_scaler.high - feature_scaler.low,
+                            target_scaler.high - target_scaler.low)

@@ -44,10 +44,9 @@ import torch
 from greenhouse_ros.errors import require
 from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import Episode, StepResponses
-from greenhouse_ros.learning.jacobians import (JACOBIAN_COLUMNS, one_step_jacobians,
-                                               scaled_jacobians)
+from greenhouse_ros.learning.jacobians import JACOBIAN_COLUMNS, JACOBIAN_LABELS, plant_labels
 from greenhouse_ros.learning.networks import RecurrentPredictor
-from greenhouse_ros.learning.train import _device, episode_offsets
+from greenhouse_ros.learning.train import _device, _rows, episode_offsets
 
 U_COLUMNS, Y_COLUMNS, D_COLUMNS = slice(0, 3), slice(3, 7), slice(7, 11)   # FEATURES order
 
@@ -200,12 +199,8 @@ class PairTensors:
         self.inputs = torch.as_tensor(inputs)
         self.jacobian: torch.Tensor | None = None
         if jacobians:
-            last = base[:, window - 1]
-            _, physical = one_step_jacobians(last[:, Y_COLUMNS], last[:, U_COLUMNS],
-                                             last[:, D_COLUMNS])
-            self.jacobian = tensor(scaled_jacobians(
-                physical, scale.high - scale.low,
-                predictor.target_scaler.high - predictor.target_scaler.low))
+            self.jacobian = tensor(plant_labels(base[:, window - 1], scale,
+                                                predictor.target_scaler))
 
     def __len__(self) -> int:
         return int(self.window.shape[0])
@@ -453,9 +448,6 @@ def _branch_window(data: PairTensors) -> torch.Tensor:
     return window
 
 
-JACOBIAN_LABELS = ('u_co2', 'u_vent', 'u_heat', 'y_dw', 'y_co2', 'y_temp', 'y_rh')
-
-
 def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDArray[np.int64],
                       *, batch: int = 512) -> dict[str, object]:
     """How the network's one-step derivative compares with the plant's at windows `index`
@@ -465,14 +457,9 @@ def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDAr
     of a change held over the whole window that the plant does not have), both over
     `jacobian_scales` of the plant's derivative at those windows (1: an error as large as the
     derivative itself)."""
-    window = predictor.architecture.window
     scale = predictor.feature_scaler
-    features = {int(e): episodes[int(e)].features() for e in np.unique(index[:, 0])}
-    windows = np.stack([features[int(e)][t - window + 1:t + 1] for e, t in index])
-    last = windows[:, -1]
-    _, physical = one_step_jacobians(last[:, Y_COLUMNS], last[:, U_COLUMNS], last[:, D_COLUMNS])
-    truth = scaled_jacobians(physical, scale.high - scale.low,
-                             predictor.target_scaler.high - predictor.target_scaler.low)
+    windows, _, _ = _rows(episodes, index, predictor.architecture.window)
+    truth = plant_labels(windows[:, -1], scale, predictor.target_scaler)
     scales = jacobian_scales(truth)
     model = predictor.model.eval()
     nets = [network_jacobian(model, torch.as_tensor(scale.transform(windows[i:i + batch]),
