@@ -120,6 +120,8 @@ def test_settings_bench_reads_margins_along_the_horizon():
     upper = settings.config_from('day_high=19.5,night_high=14.5,co2_max=980')
     assert upper.bounds.day_temp_c == (15.0, 19.5) and upper.bounds.night_temp_c == (10.0, 14.5)
     assert upper.bounds.co2_max_ppm == 980.0 and upper.tightening == settings.NEURAL_MPC.tightening
+    high = settings.config_from('tighten_temp_high=0.2:0.3,tighten_co2=15:15')
+    assert (high.tightening.temp_high_c, high.tightening.co2_ppm) == ((0.2, 0.3), (15.0, 15.0))
     assert settings.config_from('-') == settings.NEURAL_MPC
     with pytest.raises(SystemExit, match=r"unknown \['tighten'\]"):
         settings.config_from('tighten=1')

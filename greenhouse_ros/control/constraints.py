@@ -90,15 +90,17 @@ TIGHTENING_PROFILES = ('sqrt', 'linear')
 
 @dataclass(frozen=True)
 class BoundTightening:
-    """How far an MPC plans inside the temperature minimum and the RH maximum, stage by stage.
+    """How far an MPC plans inside its soft output bounds, stage by stage.
 
-    Stage j of N (1..N, the output y(k+j)) plans against Tmin + temp_c(j) and RH max - rh_pct(j),
-    each growing from its first value at stage 1 to its last at stage N as sqrt((j-1)/(N-1))
-    ('sqrt': the spread of an autoregressive roll-out's error grows like a random walk's) or as
-    (j-1)/(N-1) ('linear'). A model with prediction error needs a margin where its error is
-    large, far along the horizon, but only a small one at the first stages, the only ones the
-    plant lives through before the next solve re-plans: a flat margin pays the far stages'
-    price at every step (README, "Back-off"). The scored bounds stay the SPEC's.
+    Stage j of N (1..N, the output y(k+j)) plans against Tmin + temp_c(j), RH max - rh_pct(j),
+    Tmax - temp_high_c(j) and CO2 max - co2_ppm(j), each growing from its first value at stage
+    1 to its last at stage N as sqrt((j-1)/(N-1)) ('sqrt': the spread of an autoregressive
+    roll-out's error grows like a random walk's) or as (j-1)/(N-1) ('linear'). A model with
+    prediction error needs a margin where its error is large, far along the horizon, but only a
+    small one at the first stages, the only ones the plant lives through before the next solve
+    re-plans: a flat margin pays the far stages' price at every step (README, "Back-off"). An
+    economic MPC rides the upper bounds by day (warmth and CO2 buy growth), so there the first
+    stage's margin is what keeps the plant inside. The scored bounds stay the SPEC's.
     """
 
     temp_c: tuple[float, float] = (0.0, 0.0)
@@ -107,19 +109,26 @@ class BoundTightening:
     """(stage 1, stage N): lowering of the RH maximum [% RH]."""
     profile: str = 'sqrt'
     """How the margin grows from stage 1 to stage N: one of TIGHTENING_PROFILES."""
+    temp_high_c: tuple[float, float] = (0.0, 0.0)
+    """(stage 1, stage N): lowering of the temperature maximum, day and night [°C]."""
+    co2_ppm: tuple[float, float] = (0.0, 0.0)
+    """(stage 1, stage N): lowering of the CO2 maximum [ppm]."""
 
     def __post_init__(self) -> None:
-        for name in ('temp_c', 'rh_pct'):
+        for name in ('temp_c', 'rh_pct', 'temp_high_c', 'co2_ppm'):
             value = getattr(self, name)
             require(len(value) == 2 and min(value) >= 0, name, value, '(first, last), both >= 0')
         require(self.profile in TIGHTENING_PROFILES, 'profile', self.profile,
                 f'one of {TIGHTENING_PROFILES}')
 
-    def margins(self, horizon: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(temperature [°C], RH [% RH]) margins of stages 1..horizon, each (horizon,)."""
+    def margins(self, horizon: int) -> dict[str, NDArray[np.float64]]:
+        """Inward margins of stages 1..horizon, each (horizon,), by the soft bound they move:
+        'temp_low' and 'temp_high' [°C], 'rh_high' [% RH], 'co2_high' [ppm]."""
         j = np.arange(horizon, dtype=float)
         growth = j / max(horizon - 1, 1)
         if self.profile == 'sqrt':
             growth = np.sqrt(growth)
-        return tuple(first + (last - first) * growth   # type: ignore[return-value]
-                     for first, last in (self.temp_c, self.rh_pct))
+        return {bound: first + (last - first) * growth
+                for bound, (first, last) in (('temp_low', self.temp_c), ('rh_high', self.rh_pct),
+                                             ('temp_high', self.temp_high_c),
+                                             ('co2_high', self.co2_ppm))}

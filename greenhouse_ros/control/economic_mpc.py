@@ -201,8 +201,14 @@ class MPCConfig:
                 'parallel_threads', self.parallel_threads, 'an integer >= 1')
         b = self.bounds
         span = min(b.night_temp_c[1] - b.night_temp_c[0], b.day_temp_c[1] - b.day_temp_c[0])
-        require(max(self.tightening.temp_c) < span, 'tightening.temp_c', self.tightening.temp_c,
+        t = self.tightening
+        require(max(t.temp_c) < span, 'tightening.temp_c', t.temp_c,
                 f'margins below the narrowest temperature band ({span:g} °C)')
+        require(max(t.temp_c) + max(t.temp_high_c) < span, 'tightening.temp_high_c',
+                t.temp_high_c, f'margins that with tightening.temp_c={t.temp_c} leave some of '
+                f'the narrowest temperature band ({span:g} °C)')
+        require(max(t.co2_ppm) < b.co2_max_ppm, 'tightening.co2_ppm', t.co2_ppm,
+                f'margins below the CO2 maximum ({b.co2_max_ppm:g} ppm)')
         require(max(self.tightening.rh_pct) < b.rh_max_pct - b.rh_min_pct, 'tightening.rh_pct',
                 self.tightening.rh_pct,
                 f'margins below the RH band ({b.rh_max_pct - b.rh_min_pct:g} % RH)')
@@ -217,7 +223,7 @@ class EconomicMPC:
         self.name = ('mpc' if prediction.name == 'van_henten' else prediction.name) + \
             str(config.horizon)   # as wiring.controller_name
         self._u_max = config.limits.upper
-        self._temp_margin, self._rh_margin = config.tightening.margins(config.horizon)
+        self._margins = config.tightening.margins(config.horizon)
         self._z_scale = np.asarray(prediction.z_scale, dtype=float)
         self._rollout = prediction.transition.mapaccum('rollout', config.horizon)
         self._build()
@@ -495,10 +501,11 @@ class EconomicMPC:
         move_high[:, 0] += w_prev
         # Soft bounds on y(k+1..k+N), day or night by the forecast radiation at that step.
         tmin, tmax = c.bounds.temperature(np.r_[d_fc[1:, 0], d_fc[-1:, 0]])
-        limits = {'co2_high': np.full(n, c.bounds.co2_max_ppm),
-                  'temp_low': tmin + self._temp_margin, 'temp_high': tmax,
+        m = self._margins
+        limits = {'co2_high': c.bounds.co2_max_ppm - m['co2_high'],
+                  'temp_low': tmin + m['temp_low'], 'temp_high': tmax - m['temp_high'],
                   'rh_low': np.full(n, c.bounds.rh_min_pct),
-                  'rh_high': c.bounds.rh_max_pct - self._rh_margin}
+                  'rh_high': c.bounds.rh_max_pct - m['rh_high']}
         soft_high = np.array([sense * limits[name] / rng for name, _, sense, rng in _SOFT_ROWS])
         lbg = np.r_[move_low.T.ravel(), np.zeros(nz_total), np.full(_NS * n, -np.inf)]
         ubg = np.r_[move_high.T.ravel(), np.zeros(nz_total), soft_high.T.ravel()]

@@ -33,16 +33,22 @@ def test_admissible_detects_each_violation():
 
 
 def test_tightening_grows_from_the_first_stage_to_the_last():
-    temp, rh = BoundTightening(temp_c=(0.1, 0.5), rh_pct=(0.4, 1.0)).margins(5)
-    np.testing.assert_allclose(temp, 0.1 + 0.4 * np.sqrt([0, 0.25, 0.5, 0.75, 1.0]))
-    np.testing.assert_allclose(rh, 0.4 + 0.6 * np.sqrt([0, 0.25, 0.5, 0.75, 1.0]))
-    temp, _ = BoundTightening(temp_c=(0.1, 0.5), profile='linear').margins(5)
-    np.testing.assert_allclose(temp, [0.1, 0.2, 0.3, 0.4, 0.5])
-    temp, rh = BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0)).margins(3)   # a flat one
-    np.testing.assert_array_equal(temp, [0.5] * 3)
-    np.testing.assert_array_equal(rh, [1.0] * 3)
-    temp, _ = BoundTightening(temp_c=(0.2, 0.5)).margins(1)   # horizon 1: the first stage's
-    np.testing.assert_array_equal(temp, [0.2])
+    sqrt_growth = np.sqrt([0, 0.25, 0.5, 0.75, 1.0])
+    m = BoundTightening(temp_c=(0.1, 0.5), rh_pct=(0.4, 1.0), temp_high_c=(0.2, 0.6),
+                        co2_ppm=(10.0, 30.0)).margins(5)
+    assert sorted(m) == ['co2_high', 'rh_high', 'temp_high', 'temp_low']
+    np.testing.assert_allclose(m['temp_low'], 0.1 + 0.4 * sqrt_growth)
+    np.testing.assert_allclose(m['rh_high'], 0.4 + 0.6 * sqrt_growth)
+    np.testing.assert_allclose(m['temp_high'], 0.2 + 0.4 * sqrt_growth)
+    np.testing.assert_allclose(m['co2_high'], 10.0 + 20.0 * sqrt_growth)
+    m = BoundTightening(temp_c=(0.1, 0.5), profile='linear').margins(5)
+    np.testing.assert_allclose(m['temp_low'], [0.1, 0.2, 0.3, 0.4, 0.5])
+    np.testing.assert_array_equal(m['co2_high'], [0.0] * 5)   # no margin unless asked
+    m = BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0)).margins(3)   # a flat one
+    np.testing.assert_array_equal(m['temp_low'], [0.5] * 3)
+    np.testing.assert_array_equal(m['rh_high'], [1.0] * 3)
+    m = BoundTightening(temp_c=(0.2, 0.5)).margins(1)   # horizon 1: the first stage's
+    np.testing.assert_array_equal(m['temp_low'], [0.2])
 
 
 def test_temperature_bounds_follow_radiation():
@@ -59,6 +65,8 @@ def test_temperature_bounds_follow_radiation():
     (lambda: BoundTightening(temp_c=(-0.1, 0.5)), r'temp_c=\(-0.1, 0.5\)'),
     (lambda: BoundTightening(rh_pct=(1.0,)), r'rh_pct=\(1.0,\)'),
     (lambda: BoundTightening(profile='cubic'), "profile='cubic'"),
+    (lambda: BoundTightening(temp_high_c=(0.2, -0.1)), r'temp_high_c=\(0.2, -0.1\)'),
+    (lambda: BoundTightening(co2_ppm=(5.0, 1.0, 2.0)), r'co2_ppm=\(5.0, 1.0, 2.0\)'),
 ])
 def test_bad_configuration_names_the_field(make, message):
     with pytest.raises(ConfigError, match=message):

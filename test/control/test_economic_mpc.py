@@ -110,6 +110,29 @@ def test_a_flat_tightening_plans_as_the_raised_bounds_do():
     assert np.abs(moves[0] - moves[2]).max() > 1.0   # and the margin does change the plan
 
 
+@pytest.mark.parametrize('x, lowered, margins, change', [
+    # A warm sunny noon: the plan rides Tmax, so its margin moves the plan by a lot.
+    (np.array([0.1, 1.6e-3, 19.5, 0.009]),
+     OutputBounds(day_temp_c=(15.0, 19.6), co2_max_ppm=980.0),
+     BoundTightening(temp_high_c=(0.4, 0.4), co2_ppm=(20.0, 20.0)), 1.0),
+    # CO2 near its maximum at a cooler noon: the CO2 margin alone opens the vents a little.
+    (np.array([0.1, 1.8e-3, 17.0, 0.009]), OutputBounds(co2_max_ppm=850.0),
+     BoundTightening(co2_ppm=(150.0, 150.0)), 0.01),
+])
+def test_upper_margins_plan_as_the_lowered_bounds_do(x, lowered, margins, change):
+    measurement = Measurement(52, VanHentenPlant().output(x), np.array([1.0, 2.0, 20.0]))
+    forecast = WEATHER.forecast(52, 12)
+    plans = []
+    for config in (MPCConfig(horizon=12, bounds=lowered),
+                   MPCConfig(horizon=12, tightening=margins), MPCConfig(horizon=12)):
+        mpc = EconomicMPC(VanHentenPrediction(), config)
+        _, status = mpc.act(measurement, forecast)
+        assert status.ok, status.reason
+        plans.append(mpc._plan.copy())
+    np.testing.assert_allclose(plans[0], plans[1], atol=1e-6)
+    assert np.abs(plans[0] - plans[2]).max() > change
+
+
 def test_move_weight_smooths_the_plan():
     y = VanHentenPlant().output(np.array([0.05, 1e-3, 14.0, 0.009]))
     measurement = Measurement(0, y, np.array([0.3, 1.0, 40.0]))
@@ -145,6 +168,9 @@ def test_bad_configuration_names_the_field(field, value):
     (BoundTightening(temp_c=(0.1, 5.0)),
      r'tightening.temp_c=\(0.1, 5.0\): margins below the narrowest temperature band \(5 °C\)'),
     (BoundTightening(rh_pct=(0.0, 40.0)), r'tightening.rh_pct=\(0.0, 40.0\)'),
+    (BoundTightening(temp_c=(0.5, 3.0), temp_high_c=(2.0, 0.0)),
+     r'tightening.temp_high_c=\(2.0, 0.0\): margins that with tightening.temp_c=\(0.5, 3.0\)'),
+    (BoundTightening(co2_ppm=(0.0, 1000.0)), r'tightening.co2_ppm=\(0.0, 1000.0\)'),
 ])
 def test_a_margin_as_wide_as_its_band_is_refused(tightening, message):
     with pytest.raises(ConfigError, match=message):
