@@ -20,7 +20,7 @@ import numpy as np
 
 from greenhouse_ros.learning.checkpoints import load_checkpoint, Predictor
 from greenhouse_ros.learning.dataset import load_dataset, load_step_responses
-from greenhouse_ros.learning.default_models import load_default
+from greenhouse_ros.learning.default_models import DEFAULTS, load_default
 from greenhouse_ros.learning.rollout_training import pair_split, PairIndex, rollout_rmse_pairs
 
 OUTPUTS = ('dw [g m-2]', 'CO2 [ppm]', 'T [°C]', 'RH [%]')
@@ -58,7 +58,7 @@ def main() -> None:
     parser.add_argument('--fold', type=int, default=9)
     args = parser.parse_args()
     models = ([(Path(c).name, load_checkpoint(c)) for c in args.checkpoint]
-              or [('gru_default', load_default('gru'))])
+              or [(DEFAULTS['gru'], load_default('gru'))])
     print('| data | model | policy | pairs | '
           + ' | '.join(f'level {o}' for o in OUTPUTS) + ' | '
           + ' | '.join(f'response {o}' for o in OUTPUTS) + ' | '

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from greenhouse_ros.cli.train import load_data
 from greenhouse_ros.learning.checkpoints import load_checkpoint
-from greenhouse_ros.learning.default_models import load_default
+from greenhouse_ros.learning.default_models import DEFAULTS, load_default
 from greenhouse_ros.learning.jacobians import JACOBIAN_LABELS
 from greenhouse_ros.learning.rollout_training import jacobian_fidelity
 from greenhouse_ros.learning.train import fold_split
@@ -35,7 +35,7 @@ def main() -> None:
     parser.add_argument('--windows', type=int, default=2000)
     args = parser.parse_args()
     models = ([(Path(c).name, load_checkpoint(c)) for c in args.checkpoint]
-              or [(f'{a}_default', load_default(a)) for a in ('gru', 'lstm')])
+              or [(DEFAULTS[a], load_default(a)) for a in ('gru', 'lstm')])
     episodes, _ = load_data(args.data)
     print('error / size of the true derivative: last row | older rows '
           f'(held-out fold {args.fold} of {", ".join(d.name for d in args.data)})\n')

@@ -7,6 +7,8 @@ import sys
 
 import pytest
 
+from greenhouse_ros.learning.default_models import DEFAULTS
+
 BENCH = Path(__file__).resolve().parents[1] / 'bench'
 
 
@@ -109,13 +111,16 @@ def test_habits_bench_means_inputs_and_climate_by_day_and_by_night(tmp_path):
 
 
 def test_settings_bench_reads_margins_along_the_horizon():
+    from dataclasses import replace
+
     from greenhouse_ros.control import BoundTightening
     settings = _bench_module('bench_neural_settings')
     config = settings.config_from('tighten_temp=0.1:0.5,tighten_rh=0.4:1,tighten_profile=linear')
-    assert config.tightening == BoundTightening(temp_c=(0.1, 0.5), rh_pct=(0.4, 1.0),
-                                                profile='linear')
+    assert config.tightening == replace(settings.NEURAL_MPC.tightening, temp_c=(0.1, 0.5),
+                                        rh_pct=(0.4, 1.0), profile='linear')
     assert config.bounds == settings.NEURAL_MPC.bounds   # the scored bounds are untouched
-    none = settings.config_from('tighten_temp=0:0,tighten_rh=0:0,move_weight=10')
+    none = settings.config_from('tighten_temp=0:0,tighten_rh=0:0,tighten_temp_high=0:0,'
+                                'tighten_co2=0:0,move_weight=10')
     assert none.tightening == BoundTightening() and none.move_weight == 10.0
     upper = settings.config_from('day_high=19.5,night_high=14.5,co2_max=980')
     assert upper.bounds.day_temp_c == (15.0, 19.5) and upper.bounds.night_temp_c == (10.0, 14.5)
@@ -157,9 +162,9 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     body = [line for line in result.stdout.splitlines() if line.startswith('| ')
-            and '_default |' in line]
+            and line.split(' | ')[0][2:] in DEFAULTS.values()]
     assert [line.split(' | ')[:2] for line in body] == [
-        [f'| {m}_default', o] for m in ('gru', 'lstm')
+        [f'| {DEFAULTS[m]}', o] for m in ('gru', 'lstm')
         for o in ('dry weight', 'CO2', 'temperature', 'RH')]
     for line in body:
         cells = line.strip('| ').split(' | ')[2:]

@@ -8,7 +8,10 @@ from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.checkpoints import load_checkpoint, Predictor
 
 MODELS = Path(__file__).resolve().parents[1] / 'models'
-DEFAULTS = {'gru': 'gru_default', 'lstm': 'lstm_default'}
+DEFAULTS = {'gru': 'gru_rollout', 'lstm': 'lstm_rollout'}
+"""The neural MPC's predictor of each family when none is given (trained on roll-outs of the
+MPC's own prediction); others ship beside them (models/MODEL_CARD.md): `gru_jacobian`, the
+GRU trained further on the plant's one-step derivative."""
 
 
 def default_checkpoint(arch: str) -> Path:

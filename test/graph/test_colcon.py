@@ -44,7 +44,7 @@ def test_the_install_tree_has_what_ros2_run_and_launch_need(workspace):
     assert {p.name for p in (share / 'config').glob('*.yaml')} >= {f'{n}.yaml' for n in NODES}
     assert (share / 'config' / 'foxglove' / 'greenhouse_run.json').is_file()
     site = next((prefix / 'lib').glob('python3*/site-packages/greenhouse_ros'))
-    assert (site / 'models' / 'gru_default.pt').is_file()   # package data travels too
+    assert (site / 'models' / 'gru_rollout.pt').is_file()   # package data travels too
 
 
 def test_a_day_from_the_install_tree_scores_like_the_module_run(workspace, ros_env, tmp_path):

@@ -87,22 +87,22 @@ def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch)
 
 CANDIDATE = MODELS / 'gru_jacobian'
 """The GRU trained on the plant's derivative (README, Neural MPC), shipped beside the default
-until the tables are remade with it."""
+until it is as good one step ahead."""
 
 
-def test_the_candidate_gru_has_the_plants_derivative_where_the_shipped_one_has_not(
+def test_the_candidate_gru_has_the_plants_derivative_where_the_default_has_not(
         unseen_episode):
     from greenhouse_ros.learning.neural_prediction import NeuralPrediction
     from greenhouse_ros.learning.response import response_report, RESPONSE_HORIZONS
     from greenhouse_ros.learning.rollout_training import jacobian_fidelity
-    candidate = load_checkpoint(CANDIDATE)
-    assert parameter_count(candidate.model) == parameter_count(load_default('gru').model)
+    candidate, previous = load_checkpoint(CANDIDATE), load_default('gru')
+    assert parameter_count(candidate.model) == parameter_count(previous.model)
     index = windows([unseen_episode], 24)[::5]
     new = jacobian_fidelity(candidate, [unseen_episode], index)
-    old = jacobian_fidelity(load_default('gru'), [unseen_episode], index)
+    old = jacobian_fidelity(previous, [unseen_episode], index)
     # Dry weight's derivative by each input, on the last row and through the older rows: on
     # this young winter crop (a small true derivative) the candidate still errs by 1-10 times
-    # its size, but by less than half the shipped GRU's error (5-80 times) on every input.
+    # its size, but by less than half the default GRU's error (5-80 times) on every input.
     for key in ('last_row_error', 'older_rows_effect'):
         for c in range(3):
             assert new[key][0][c] < 0.5 * old[key][0][c], (key, c, new, old)
@@ -112,5 +112,5 @@ def test_the_candidate_gru_has_the_plants_derivative_where_the_shipped_one_has_n
             assert report.pair(which, output, steps).sign_agreement == 1.0, (which, output)
     errors = report.key_errors()
     assert errors['dw_heat_night_3h'] < 0.3 and errors['dw_heat_night_6h'] < 0.3, errors
-    assert errors['dw_co2_day_3h'] < 0.6, errors   # the shipped GRU: 1.46
+    assert errors['dw_co2_day_3h'] < 0.6, errors   # the default GRU: 1.46
     assert report.summary()['sign_agreement'] >= 0.85
