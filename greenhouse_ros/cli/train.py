@@ -262,7 +262,7 @@ def main(args: argparse.Namespace) -> int:
         report = response_report(NeuralPrediction(predictor), architecture.arch)
         predictor.info['input_response'] = report.summary()
         print('\n' + report.markdown())
-    save_checkpoint(predictor, args.out)
-    print(f'\nwrote {args.out.with_suffix(".pt")} and {args.out.with_suffix(".json")}',
+    weights, meta = save_checkpoint(predictor, args.out)
+    print(f'\nwrote {weights} and {meta}',
           file=sys.stderr)
     return 0

@@ -48,11 +48,21 @@ class Predictor:
         return self.target_scaler.inverse(z)
 
 
+def checkpoint_files(path: str | Path) -> tuple[Path, Path]:
+    """(<base>.pt, <base>.json) of a checkpoint named with or without either suffix.
+
+    Only those two suffixes are taken off: in 'models/gru_w0.1' the '.1' is part of the name
+    (Path.with_suffix would make it 'gru_w0.pt', and two runs named w0.1 and w0.3 overwrite
+    each other)."""
+    path = Path(path)
+    base = path.with_name(path.stem) if path.suffix in ('.pt', '.json') else path
+    return base.with_name(base.name + '.pt'), base.with_name(base.name + '.json')
+
+
 def save_checkpoint(predictor: Predictor, path: str | Path) -> tuple[Path, Path]:
     """Write <path>.pt and <path>.json; returns both paths."""
-    base = Path(path).with_suffix('')
-    base.parent.mkdir(parents=True, exist_ok=True)
-    weights, meta = base.with_suffix('.pt'), base.with_suffix('.json')
+    weights, meta = checkpoint_files(path)
+    weights.parent.mkdir(parents=True, exist_ok=True)
     torch.save(predictor.model.state_dict(), weights)
     meta.write_text(json.dumps({
         'format': FORMAT, 'architecture': predictor.architecture.as_dict(),
@@ -69,8 +79,7 @@ def load_checkpoint(path: str | Path) -> Predictor:
         FileNotFoundError: either file is missing.
         ConfigError: the JSON is not of this format or does not match the weights.
     """
-    base = Path(path).with_suffix('')
-    meta_path = base.with_suffix('.json')
+    weights_path, meta_path = checkpoint_files(path)
     if not meta_path.is_file():
         raise FileNotFoundError(f'checkpoint metadata not found: {meta_path}')
     meta = json.loads(meta_path.read_text())
@@ -82,11 +91,11 @@ def load_checkpoint(path: str | Path) -> Predictor:
         fields['change_scale'] = tuple(float(v) for v in fields['change_scale'])
     architecture = Architecture(**fields)
     model = RecurrentPredictor(architecture)
-    state = _load_weights(base.with_suffix('.pt'))
+    state = _load_weights(weights_path)
     try:
         model.load_state_dict(state)
     except RuntimeError as error:
-        raise ConfigError(f'{base}.pt does not match {meta_path}: {error}') from None
+        raise ConfigError(f'{weights_path} does not match {meta_path}: {error}') from None
     model.eval()   # loaded to predict: dropout off until a trainer says otherwise
     info = {k: v for k, v in meta.items() if k not in (
         'format', 'architecture', 'features', 'targets', 'feature_scaler', 'target_scaler')}

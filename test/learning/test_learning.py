@@ -104,6 +104,12 @@ def test_checkpoint_round_trip_and_foreign_state_dict(tmp_path):
     x = np.stack([episodes[0].features()[:6]] * 3)
     np.testing.assert_allclose(back.predict(x), predictor.predict(x), rtol=1e-6)
     assert back.info['note'] == 'test'
+    # A dot in the name is part of it: w0.1 and w0.3 are two checkpoints, not one 'w0'.
+    for name in ('w0.1', 'w0.3'):
+        assert save_checkpoint(predictor, tmp_path / name)[0].name == f'{name}.pt'
+    assert sorted(p.name for p in tmp_path.glob('w0*')) == [
+        'w0.1.json', 'w0.1.pt', 'w0.3.json', 'w0.3.pt']
+    assert load_checkpoint(tmp_path / 'w0.1.pt').info['note'] == 'test'   # a suffix is taken off
     # A bare state_dict in the public layout (gru.*, fc1, fc2) loads with inferred shape.
     foreign = RecurrentPredictor(Architecture(arch='gru', window=18))
     torch.save(foreign.state_dict(), tmp_path / 'public.pt')
