@@ -81,6 +81,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           help='weight of the Jacobian term beside the one-step error')
     jacobian.add_argument('--jacobian-windows', type=int, default=JacobianConfig.windows,
                           help='training windows drawn for the phase')
+    jacobian.add_argument('--jacobian-output-weights', type=float, nargs=4,
+                          default=JacobianConfig.output_weights,
+                          metavar=('DW', 'CO2', 'TEMP', 'RH'),
+                          help="weights of each output's one-step error in the phase")
     rollout = parser.add_argument_group(
         'roll-out phase', 'after the one-step phase (or from --init): the loss along the '
         "MPC's own autoregressive roll-out, on the datasets' step responses")
@@ -180,6 +184,7 @@ def main(args: argparse.Namespace) -> int:
         jacobian_config = JacobianConfig(
             steps=args.jacobian_steps, batch=args.jacobian_batch, lr=args.jacobian_lr,
             weight=args.jacobian_phase_weight, windows=args.jacobian_windows, seed=args.seed,
+            output_weights=tuple(args.jacobian_output_weights),
             device=args.device, threads=args.threads)
         with tqdm(total=jacobian_config.steps, unit='step', file=sys.stderr,
                   mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:

@@ -45,6 +45,8 @@ class JacobianConfig:
     """Adam's first learning rate, annealed to zero along a cosine over `steps`."""
     weight: float = 1.0
     """Weight of the Jacobian term beside the one-step error."""
+    output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """Weights of each output's one-step error (dry weight, CO2, temperature, RH)."""
     windows: int = 60_000
     """Training windows drawn once (without replacement where there are enough)."""
     validation_fraction: float = 0.05
@@ -60,6 +62,9 @@ class JacobianConfig:
         require(self.batch >= 1, 'batch', self.batch, '>= 1')
         require(self.lr > 0, 'lr', self.lr, '> 0')
         require(self.weight >= 0, 'weight', self.weight, '>= 0')
+        require(len(self.output_weights) == 4 and min(self.output_weights) >= 0
+                and max(self.output_weights) > 0, 'output_weights', self.output_weights,
+                'four weights >= 0, not all zero')
         require(self.windows >= 2, 'windows', self.windows, '>= 2')
         require(0 < self.validation_fraction < 0.5, 'validation_fraction',
                 self.validation_fraction, 'in (0, 0.5)')
@@ -94,13 +99,18 @@ class LabelledWindows:
 
 
 def phase_terms(model: RecurrentPredictor, data: LabelledWindows, batch: torch.Tensor,
-                change: torch.Tensor, scale: torch.Tensor, *, create_graph: bool
+                change: torch.Tensor, scale: torch.Tensor, *, create_graph: bool,
+                output_weights: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(one-step error, Jacobian term) on the windows `batch`: the mean squared one-step
-    error in units of `change` (4,) and the mean over outputs and columns of the squared
-    Jacobian error summed over the window's rows, over `scale` (4, 7)."""
+    error in units of `change` (4,), each output's times `output_weights` (4,; default ones),
+    and the mean over outputs and columns of the
+    squared Jacobian error summed over the window's rows, over `scale` (4, 7)."""
     x = data.x[batch]
-    one_step = torch.mean(((model(x) - data.y[batch]) / change) ** 2)
+    squared = ((model(x) - data.y[batch]) / change) ** 2
+    if output_weights is not None:
+        squared = squared * output_weights
+    one_step = torch.mean(squared)
     with torch.enable_grad():
         net = network_jacobian(model, x, create_graph=create_graph)
     jacobian = torch.mean(jacobian_error(net, data.jacobian[batch], scale).pow(2).sum(dim=2))
@@ -140,6 +150,7 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
         tensors.x, tensors.y, tensors.jacobian = (t.to(device) for t in
                                                   (tensors.x, tensors.y, tensors.jacobian))
     change, scale = change.to(device), scale.to(device)
+    weights = torch.tensor(config.output_weights, dtype=torch.float32, device=device)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, config.steps)
     history = JacobianHistory()
@@ -150,7 +161,8 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
     def validate(step: int) -> None:
         with torch.no_grad():
             terms = [phase_terms(model, val, torch.arange(i, min(i + 512, len(val))), change,
-                                 scale, create_graph=False) for i in range(0, len(val), 512)]
+                                 scale, create_graph=False, output_weights=weights)
+                     for i in range(0, len(val), 512)]
         history.step.append(step)
         history.validation_one_step.append(float(np.mean([float(t[0]) for t in terms])))
         history.validation_jacobian.append(float(np.mean([float(t[1]) for t in terms])))
@@ -159,7 +171,8 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
         batch = torch.as_tensor(rng.choice(len(data), min(config.batch, len(data)),
                                            replace=False))
         optimiser.zero_grad()
-        one_step, jacobian = phase_terms(model, data, batch, change, scale, create_graph=True)
+        one_step, jacobian = phase_terms(model, data, batch, change, scale, create_graph=True,
+                                         output_weights=weights)
         (one_step + config.weight * jacobian).backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
         optimiser.step()

@@ -202,6 +202,16 @@ def test_the_jacobian_phase_brings_the_derivative_to_the_plants_and_keeps_one_st
     with torch.no_grad():
         by_hand = torch.mean(((predictor.model(data.x) - data.y) / change) ** 2)
     assert float(before[0]) == pytest.approx(float(by_hand), rel=1e-6)
+    # Output weights scale each output's one-step error and leave the Jacobian term alone.
+    weights = torch.tensor([3.0, 0.0, 1.0, 0.5])
+    with torch.no_grad():
+        weighted = phase_terms(predictor.model, data, everything, change, scale,
+                               create_graph=False, output_weights=weights)
+        by_output = torch.mean(((predictor.model(data.x) - data.y) / change) ** 2, dim=0)
+    assert float(weighted[0]) == pytest.approx(float(torch.mean(by_output * weights)), rel=1e-6)
+    assert float(weighted[1]) == pytest.approx(float(before[1]), rel=1e-6)
+    with pytest.raises(ConfigError, match=r'output_weights=\(0, 0, 0, 0\)'):
+        JacobianConfig(output_weights=(0, 0, 0, 0))
     assert trained.feature_scaler is predictor.feature_scaler and not trained.model.training
     with pytest.raises(ConfigError, match='steps'):
         JacobianConfig(steps=0)
