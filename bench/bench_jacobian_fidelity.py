@@ -9,6 +9,10 @@ the last row's derivative, and the effect that a change held over the older rows
 has none), both over the size of the true derivative (`rollout_training.jacobian_scales`). The
 neural MPC's QP sees the network only through this derivative, so this is the model error that
 the optimiser acts on, one step at a time.
+
+A second table gives each model's one-step dry-weight error by crop stage, beside
+persistence's: a model can fit the derivative on average and lose the young crop, whose
+changes are small (the Jacobian phase did: README, Neural MPC).
 """
 
 from __future__ import annotations
@@ -16,14 +20,20 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 from greenhouse_ros.cli.train import load_data
 from greenhouse_ros.learning.checkpoints import load_checkpoint
 from greenhouse_ros.learning.default_models import DEFAULTS, load_default
 from greenhouse_ros.learning.jacobians import JACOBIAN_LABELS
 from greenhouse_ros.learning.rollout_training import jacobian_fidelity
-from greenhouse_ros.learning.train import fold_split
+from greenhouse_ros.learning.train import _rows, fold_split
 
 OUTPUTS = ('dry weight', 'CO2', 'temperature', 'RH')
+
+
+STAGES = ((0.0, 10.0), (10.0, 30.0), (30.0, 100.0), (100.0, 1000.0))
+"""Crop stages by dry weight [g m-2]: the young crop first."""
 
 
 def main() -> None:
@@ -53,6 +63,22 @@ def main() -> None:
                      f"{fidelity['older_rows_effect'][o][c]:.2f}"
                      for c in range(len(JACOBIAN_LABELS))]
             print(f'| {name} | {output} | ' + ' | '.join(cells) + ' |', flush=True)
+    print('\none step ahead, dry weight by crop stage: RMSE [g m-2] of the model \\| of '
+          'persistence (windows)\n')
+    print('| model | ' + ' | '.join(f'{lo:g}-{hi:g} g m-2' for lo, hi in STAGES) + ' |')
+    print('|---|' + '---:|' * len(STAGES))
+    for name, predictor in models:
+        test = fold_split(episodes, predictor.architecture.window, args.fold).test
+        x, target, current = _rows(episodes, test[::max(1, len(test) // (4 * args.windows))],
+                                   predictor.architecture.window)
+        error, change = predictor.predict(x)[:, 0] - target[:, 0], target[:, 0] - current[:, 0]
+        cells = []
+        for lo, hi in STAGES:
+            band = (current[:, 0] >= lo) & (current[:, 0] < hi)
+            cells.append(f'{np.sqrt(np.mean(error[band] ** 2)):.4f} \\| '
+                         f'{np.sqrt(np.mean(change[band] ** 2)):.4f} ({band.sum()})'
+                         if band.any() else '–')
+        print(f'| {name} | ' + ' | '.join(cells) + ' |', flush=True)
 
 
 if __name__ == '__main__':

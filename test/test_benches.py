@@ -170,3 +170,13 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
         cells = line.strip('| ').split(' | ')[2:]
         pairs = [[float(v) for v in cell.split(' \\| ')] for cell in cells]
         assert len(pairs) == 7 and all(v >= 0 for pair in pairs for v in pair)
+    # The one-step table by crop stage: each model, four stages, the young crop's filled in
+    # (two days from the start hold no grown crop: those cells are dashes).
+    stages = result.stdout.split('dry weight by crop stage')[1]
+    rows = [line.strip('| ').split(' | ') for line in stages.splitlines()
+            if line.startswith('| ') and line.split(' | ')[0][2:] in DEFAULTS.values()]
+    assert [row[0] for row in rows] == [DEFAULTS['gru'], DEFAULTS['lstm']]
+    for row in rows:
+        assert len(row) == 5 and row[-1] == '–'
+        model, persistence = (float(v.split(' (')[0]) for v in row[1].split(' \\| '))
+        assert 0 < model < persistence
