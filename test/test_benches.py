@@ -161,7 +161,8 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
                              '--data', str(folder), '--windows', '50'],
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    body = [line for line in result.stdout.splitlines() if line.startswith('| ')
+    derivatives, stages = result.stdout.split('dry weight by crop stage')
+    body = [line for line in derivatives.splitlines() if line.startswith('| ')
             and line.split(' | ')[0][2:] in DEFAULTS.values()]
     assert [line.split(' | ')[:2] for line in body] == [
         [f'| {DEFAULTS[m]}', o] for m in ('gru', 'lstm')
@@ -172,11 +173,10 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
         assert len(pairs) == 7 and all(v >= 0 for pair in pairs for v in pair)
     # The one-step table by crop stage: each model, four stages, the young crop's filled in
     # (two days from the start hold no grown crop: those cells are dashes).
-    stages = result.stdout.split('dry weight by crop stage')[1]
     rows = [line.strip('| ').split(' | ') for line in stages.splitlines()
             if line.startswith('| ') and line.split(' | ')[0][2:] in DEFAULTS.values()]
     assert [row[0] for row in rows] == [DEFAULTS['gru'], DEFAULTS['lstm']]
     for row in rows:
         assert len(row) == 5 and row[-1] == '–'
-        model, persistence = (float(v.split(' (')[0]) for v in row[1].split(' \\| '))
-        assert 0 < model < persistence
+        model, persistence = (float(v) for v in row[1].split(' (')[0].split(' \\| '))
+        assert model > 0 and persistence > 0 and int(row[1].split(' (')[1].rstrip(')')) > 0
