@@ -7,14 +7,15 @@ from __future__ import annotations
 
 from dataclasses import replace
 from datetime import datetime
+import hashlib
 from pathlib import Path
 
-from greenhouse_ros.control import (EconomicMPC, MPCConfig, RuleBasedController,
+from greenhouse_ros.control import (EconomicMPC, MPCConfig, RuleBasedController, RuleConfig,
                                     VanHentenPrediction)
 from greenhouse_ros.control.base import Controller
 from greenhouse_ros.control.constraints import BoundTightening
 from greenhouse_ros.control.fallback import FallbackChain
-from greenhouse_ros.control.oracle import OracleController
+from greenhouse_ros.control.oracle import OracleConfig, OracleController
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.weather import DEFAULT_START, load_weather, synthetic_weather, Weather
 
@@ -92,6 +93,32 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
                                              bounds=config.bounds))
         backups: list[Controller] = [fallback_mpc, RuleBasedController()]
         return FallbackChain(neural, backups, ('van_henten_mpc', 'rule'))
+    raise ConfigError(f'controller={name!r}: expected one of '
+                      f'{", ".join(CONTROLLERS + OFFLINE)}')
+
+
+def controller_identity(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0,
+                        backend: str = 'casadi', checkpoint: str = '') -> dict[str, str]:
+    """What make_controller's controller of these arguments depends on, as text: its
+    settings (the dataclasses' repr) and, for a neural one, the SHA-256 of its checkpoint's
+    files and the back-end. Equal identities build the same controller from the same code;
+    `bench table` reads a kept run back only when its identity is this one."""
+    if name == 'oracle':
+        return {'controller': name, 'settings': repr(OracleConfig())}
+    if name == 'rule':
+        return {'controller': name, 'settings': repr(RuleConfig())}
+    mpc = MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s)
+    if name == 'mpc':
+        return {'controller': name, 'settings': repr(mpc)}
+    if name in NEURAL:
+        from greenhouse_ros.learning.checkpoints import checkpoint_files
+        from greenhouse_ros.learning.default_models import default_checkpoint
+        files = checkpoint_files(checkpoint or default_checkpoint(name))
+        config = replace(NEURAL_MPC, horizon=horizon, max_wall_time_s=max_wall_time_s)
+        return {'controller': name, 'settings': repr(config), 'backend': backend,
+                'checkpoint': ' '.join(f'{f.name}:{hashlib.sha256(f.read_bytes()).hexdigest()}'
+                                       for f in files),
+                'fallback': repr(replace(mpc, bounds=config.bounds))}
     raise ConfigError(f'controller={name!r}: expected one of '
                       f'{", ".join(CONTROLLERS + OFFLINE)}')
 

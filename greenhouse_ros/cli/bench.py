@@ -3,7 +3,10 @@
 Every controller (the oracle, the van Henten MPC24 and the thermostat, then GRU and LSTM at
 each horizon) runs on the same scenario through the same in-process loop (`simulate`'s,
 bit-identical to the ROS graph). Each run is kept in OUT/<scenario>/<controller>/
-(trajectory.csv, scores.json) and is not rerun when present, so an interrupted table resumes.
+(trajectory.csv, scores.json, run.json) and is not rerun when its run.json names the same
+controller settings, model files and weather as this run would (`wiring.controller_identity`),
+so an interrupted table resumes; a kept run made otherwise (or without run.json) is rerun, and
+the table says which and why. A change of code elsewhere is not detected: delete the folder.
 Written per scenario: table5.md (ours, then the paper's numbers), table5.json, and figures
 (states with bounds, controls, weather; one panel per controller family).
 
@@ -17,12 +20,15 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
+import hashlib
 import json
 import math
 from pathlib import Path
 import sys
 import time
 from typing import Callable, Iterator, Mapping
+
+import numpy as np
 
 from greenhouse_ros.cli._executor import add_executor_arguments, executor_config
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
@@ -34,7 +40,8 @@ from greenhouse_ros.scores import (markdown_table, read_scores_json, score, Scor
                                    write_scores_json)
 from greenhouse_ros.sweeps import ExecutorConfig, run_units, SweepError, Unit
 from greenhouse_ros.weather import Weather
-from greenhouse_ros.wiring import controller_name, make_controller, NEURAL, scenario_name
+from greenhouse_ros.wiring import (controller_identity, controller_name, make_controller,
+                                   NEURAL, scenario_name)
 
 HORIZONS = (6, 12, 18, 24, 30)
 BASELINES = (('oracle', 0), ('mpc', 24), ('rule', 0))
@@ -105,6 +112,7 @@ def main(args: argparse.Namespace) -> int:
             folder.mkdir(parents=True, exist_ok=True)
             result.trajectory.write_csv(folder / 'trajectory.csv')
             write_scores_json(result.scores, folder / 'scores.json')
+            (folder / 'run.json').write_text(json.dumps(spec.identity, indent=1) + '\n')
             done[spec.key] = (result.trajectory, result.scores)
     except SweepError as error:   # write the tables that are complete, then report the rest
         failed = error
@@ -148,6 +156,16 @@ class RunSpec:
     def key(self) -> tuple[str, str]:
         return (self.scenario, self.controller)
 
+    @property
+    def identity(self) -> dict[str, object]:
+        """What the run's result depends on (the README's rule for reading one back)."""
+        w = self.weather
+        return {**controller_identity(self.family, horizon=self.horizon, backend=self.backend),
+                'weather': {'source': w.source, 'start': w.start.isoformat() if w.start else None,
+                            'rows': len(w), 'step_s': w.step_s,
+                            'sha256': hashlib.sha256(np.ascontiguousarray(w.d).tobytes())
+                            .hexdigest()}}
+
 
 @dataclass(frozen=True)
 class RunResult:
@@ -157,14 +175,23 @@ class RunResult:
 
 
 def _load_run(out: Path, spec: RunSpec) -> tuple[Trajectory, Scores] | None:
-    """A run read back when its folder holds both files (the CSV carries no solve times or
-    fallbacks, so the scores come from its scores.json)."""
+    """A run read back when its folder holds its files and its run.json is this run's
+    identity (the CSV carries no solve times or fallbacks, so the scores come from its
+    scores.json); None, with a line on stderr saying why, where a kept run does not match."""
     folder = out / spec.controller
-    if (folder / 'trajectory.csv').is_file() and (folder / 'scores.json').is_file():
-        return (Trajectory.read_csv(folder / 'trajectory.csv', controller=spec.controller,
-                                    scenario=scenario_name(spec.weather)),
-                read_scores_json(folder / 'scores.json'))
-    return None
+    if not ((folder / 'trajectory.csv').is_file() and (folder / 'scores.json').is_file()):
+        return None
+    kept = (json.loads((folder / 'run.json').read_text())
+            if (folder / 'run.json').is_file() else None)
+    if kept != spec.identity:
+        why = ('it has no run.json' if kept is None else 'it was made with other ' + ', '.join(
+            k for k in spec.identity if kept.get(k) != spec.identity[k]))
+        print(f'bench table: rerunning {spec.controller} on {spec.scenario}: {why}',
+              file=sys.stderr)
+        return None
+    return (Trajectory.read_csv(folder / 'trajectory.csv', controller=spec.controller,
+                                scenario=scenario_name(spec.weather)),
+            read_scores_json(folder / 'scores.json'))
 
 
 def _simulate(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
@@ -260,7 +287,6 @@ def write_family_figures(trajectories: list[Trajectory], out: Path) -> list[Path
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from greenhouse_ros.control.constraints import OutputBounds
     from greenhouse_ros.plant.names import axis_label, DISTURBANCE_NAMES, INPUT_NAMES, \

@@ -70,3 +70,20 @@ def test_bench_table_writes_ours_beside_the_papers_and_resumes(tmp_path, capsys)
     for key in ('solve_time_median_ms', 'solve_time_total_s', 'fallback_pct'):
         assert [r[key] for r in again['ours']] == [r[key] for r in data['ours']], key
     assert all(r['solve_time_total_s'] > 0 for r in again['ours'])
+    # A kept run made otherwise is rerun, and the table says which and why; the others stay.
+    kept = json.loads((folder / 'gru6' / 'run.json').read_text())
+    assert kept['controller'] == 'gru' and 'gru_rollout.pt:' in kept['checkpoint']
+    assert kept['weather']['rows'] == 24 and len(kept['weather']['sha256']) == 64
+    (folder / 'gru6' / 'run.json').write_text(json.dumps({**kept, 'settings': 'older'}))
+    (folder / 'rule' / 'run.json').unlink()
+    stamps = {c: (folder / c / 'trajectory.csv').stat().st_mtime_ns
+              for c in ('oracle', 'mpc24', 'rule', 'gru6')}
+    capsys.readouterr()
+    assert main(argv + ['--no-figures']) == 0
+    err = capsys.readouterr().err
+    assert 'rerunning gru6 on synthetic: it was made with other settings' in err
+    assert 'rerunning rule on synthetic: it has no run.json' in err
+    assert 'oracle' not in err and 'mpc24' not in err
+    now = {c: (folder / c / 'trajectory.csv').stat().st_mtime_ns for c in stamps}
+    assert [c for c in stamps if now[c] != stamps[c]] == ['rule', 'gru6']
+    assert json.loads((folder / 'gru6' / 'run.json').read_text()) == kept
