@@ -103,9 +103,9 @@ def phase_terms(model: RecurrentPredictor, data: LabelledWindows, batch: torch.T
                 output_weights: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(one-step error, Jacobian term) on the windows `batch`: the mean squared one-step
-    error in units of `change` (4,), each output's times `output_weights` (4,; default ones),
-    and the mean over outputs and columns of the
-    squared Jacobian error summed over the window's rows, over `scale` (4, 7)."""
+    error in units of `change` (4,), each output's times `output_weights` (4,; none: ones),
+    and the mean over outputs and columns of the squared Jacobian error summed over the
+    window's rows, over `scale` (4, 7)."""
     x = data.x[batch]
     squared = ((model(x) - data.y[batch]) / change) ** 2
     if output_weights is not None:
