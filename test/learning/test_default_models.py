@@ -95,11 +95,11 @@ def test_the_candidate_gru_has_the_plants_derivative_where_the_default_has_not(
     from greenhouse_ros.learning.neural_prediction import NeuralPrediction
     from greenhouse_ros.learning.response import response_report, RESPONSE_HORIZONS
     from greenhouse_ros.learning.rollout_training import jacobian_fidelity
-    candidate, previous = load_checkpoint(CANDIDATE), load_default('gru')
-    assert parameter_count(candidate.model) == parameter_count(previous.model)
+    candidate, default = load_checkpoint(CANDIDATE), load_default('gru')
+    assert parameter_count(candidate.model) == parameter_count(default.model)
     index = windows([unseen_episode], 24)[::5]
     new = jacobian_fidelity(candidate, [unseen_episode], index)
-    old = jacobian_fidelity(previous, [unseen_episode], index)
+    old = jacobian_fidelity(default, [unseen_episode], index)
     # Dry weight's derivative by each input, on the last row and through the older rows: on
     # this young winter crop (a small true derivative) the candidate still errs by 1-10 times
     # its size, but by less than half the default GRU's error (5-80 times) on every input.
