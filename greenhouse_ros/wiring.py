@@ -35,14 +35,13 @@ NEURAL_MPC = MPCConfig(
     # sqpmethod's step without its second Jacobian (control/rti.py): the same closed loop,
     # GRU24 5.459 on season-40 either way, in 0.7 of the time (bench/bench_mpc_profile.py).
     rti_method='direct',
-    # Back-off: the plan keeps inside the soft bounds by a margin for the network's
-    # prediction error (models/MODEL_CARD.md); the plant is scored on the true bounds. Half a
-    # degree and 1 % on Tmin and RH max kept violations under 0.2 % on paper-week and
-    # season-40; 0.2 °C below Tmax and 15 ppm below the CO2 maximum, the bounds a GRU with the
-    # plant's derivative rides by day, took its steps above them from 12 % to 1-4 % for 0.3 %
-    # of EPI (README, "Back-off").
-    tightening=BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0), temp_high_c=(0.2, 0.2),
-                               co2_ppm=(15.0, 15.0)))
+    # Back-off: the plan keeps inside the temperature minimum and the RH maximum by a margin
+    # for the network's prediction error (models/MODEL_CARD.md); the plant is scored on the
+    # true bounds. Half a degree and 1 % at every stage kept violations under 0.2 % on
+    # paper-week and season-40. No margin on Tmax and the CO2 maximum: with the default GRU
+    # and LSTM it cost EPI on every 40-day scenario and humidity on bleiswijk-autumn (README,
+    # "Back-off"); a model that rides those bounds (gru_jacobian) needs one.
+    tightening=BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0)))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
 
 
