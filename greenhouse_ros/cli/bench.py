@@ -161,7 +161,10 @@ class RunSpec:
         """What the run's result depends on (the README's rule for reading one back)."""
         w = self.weather
         return {**controller_identity(self.family, horizon=self.horizon, backend=self.backend),
-                'weather': {'source': w.source, 'start': w.start.isoformat() if w.start else None,
+                # The source's file name only: the same file read from another directory is
+                # the same weather (its values' digest decides).
+                'weather': {'source': Path(w.source).name,
+                            'start': w.start.isoformat() if w.start else None,
                             'rows': len(w), 'step_s': w.step_s,
                             'sha256': hashlib.sha256(np.ascontiguousarray(w.d).tobytes())
                             .hexdigest()}}
