@@ -27,7 +27,7 @@ from greenhouse_ros.learning.checkpoints import load_checkpoint
 from greenhouse_ros.learning.default_models import DEFAULTS, load_default
 from greenhouse_ros.learning.jacobians import JACOBIAN_LABELS
 from greenhouse_ros.learning.rollout_training import jacobian_fidelity
-from greenhouse_ros.learning.train import _rows, fold_split
+from greenhouse_ros.learning.train import evaluate, fold_split
 
 OUTPUTS = ('dry weight', 'CO2', 'temperature', 'RH')
 
@@ -69,15 +69,15 @@ def main() -> None:
     print('|---|' + '---:|' * len(STAGES))
     for name, predictor in models:
         test = fold_split(episodes, predictor.architecture.window, args.fold).test
-        x, target, current = _rows(episodes, test[::max(1, len(test) // (4 * args.windows))],
-                                   predictor.architecture.window)
-        error, change = predictor.predict(x)[:, 0] - target[:, 0], target[:, 0] - current[:, 0]
+        index = test[::max(1, len(test) // (4 * args.windows))]
+        dry_weight = np.array([episodes[e].y[t, 0] for e, t in index])   # at the window's end
         cells = []
         for lo, hi in STAGES:
-            band = (current[:, 0] >= lo) & (current[:, 0] < hi)
-            cells.append(f'{np.sqrt(np.mean(error[band] ** 2)):.4f} \\| '
-                         f'{np.sqrt(np.mean(change[band] ** 2)):.4f} ({band.sum()})'
-                         if band.any() else '–')
+            band = index[(dry_weight >= lo) & (dry_weight < hi)]
+            result = evaluate(predictor, episodes, band) if len(band) else None
+            cells.append(f'{result.rmse_physical[0]:.4f} \\| '
+                         f'{result.persistence_rmse_physical[0]:.4f} ({len(band)})'
+                         if result else '–')
         print(f'| {name} | ' + ' | '.join(cells) + ' |', flush=True)
 
 
