@@ -85,6 +85,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           default=JacobianConfig.output_weights,
                           metavar=('DW', 'CO2', 'TEMP', 'RH'),
                           help="weights of each output's one-step error in the phase")
+    jacobian.add_argument('--jacobian-young-crop-weight', type=float,
+                          default=JacobianConfig.young_crop_weight,
+                          help='factor on the one-step error of windows that end with a young '
+                               'crop (dry weight below --young-crop-below)')
     rollout = parser.add_argument_group(
         'roll-out phase', 'after the one-step phase (or from --init): the loss along the '
         "MPC's own autoregressive roll-out, on the datasets' step responses")
@@ -115,6 +119,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     rollout.add_argument('--rollout-output-weights', type=float, nargs=4,
                          default=RolloutConfig.output_weights,
                          metavar=('DW', 'CO2', 'TEMP', 'RH'))
+    rollout.add_argument('--rollout-young-crop-weight', type=float,
+                         default=RolloutConfig.young_crop_weight,
+                         help='factor on the terms of pairs that start from a young crop (dry '
+                              'weight below --young-crop-below)')
+    parser.add_argument('--young-crop-below', type=float,
+                        default=RolloutConfig.young_crop_below,
+                        help='dry weight [g m-2] below which the young-crop weights apply '
+                             '(default 10)')
     rollout.add_argument('--threads', type=int, default=0, help='torch threads (0: default)')
     parser.add_argument('--no-response-report', action='store_true',
                         help='skip the input-response benchmark (about 30 s)')
@@ -185,6 +197,8 @@ def main(args: argparse.Namespace) -> int:
             steps=args.jacobian_steps, batch=args.jacobian_batch, lr=args.jacobian_lr,
             weight=args.jacobian_phase_weight, windows=args.jacobian_windows, seed=args.seed,
             output_weights=tuple(args.jacobian_output_weights),
+            young_crop_weight=args.jacobian_young_crop_weight,
+            young_crop_below=args.young_crop_below,
             device=args.device, threads=args.threads)
         with tqdm(total=jacobian_config.steps, unit='step', file=sys.stderr,
                   mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
@@ -210,7 +224,9 @@ def main(args: argparse.Namespace) -> int:
             pairs_per_epoch=args.pairs_per_epoch, response_weight=args.response_weight,
             dw_sum_weight=args.dw_sum_weight, jacobian_weight=args.jacobian_weight,
             level_tolerance=tuple(args.level_tolerance),
-            output_weights=tuple(args.rollout_output_weights), seed=args.seed,
+            output_weights=tuple(args.rollout_output_weights),
+            young_crop_weight=args.rollout_young_crop_weight,
+            young_crop_below=args.young_crop_below, seed=args.seed,
             device=args.device, threads=args.threads)
         train_pairs, _ = pair_split(episodes, steps, architecture.window,
                                     rollout_config.max_horizon, args.fold)

@@ -28,8 +28,9 @@ from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import Episode
 from greenhouse_ros.learning.jacobians import plant_labels
 from greenhouse_ros.learning.networks import RecurrentPredictor
-from greenhouse_ros.learning.rollout_training import (jacobian_error, jacobian_scales,
-                                                      network_jacobian, Y_COLUMNS)
+from greenhouse_ros.learning.rollout_training import (DRY_WEIGHT_COLUMN, jacobian_error,
+                                                      jacobian_scales, network_jacobian,
+                                                      Y_COLUMNS, young_crop_weights)
 from greenhouse_ros.learning.train import _device, _rows
 
 
@@ -47,6 +48,12 @@ class JacobianConfig:
     """Weight of the Jacobian term beside the one-step error."""
     output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Weights of each output's one-step error (dry weight, CO2, temperature, RH)."""
+    young_crop_weight: float = 1.0
+    """Factor on the one-step error of windows that end with a young crop (dry weight below
+    `young_crop_below`). The Jacobian term forbids the older rows that the one-step fit used to
+    tell a young crop's growth, and the few young windows lose it (1: off)."""
+    young_crop_below: float = 10.0
+    """Dry weight [g m-2] below which a crop counts as young."""
     windows: int = 60_000
     """Training windows drawn once (without replacement where there are enough)."""
     validation_fraction: float = 0.05
@@ -65,6 +72,8 @@ class JacobianConfig:
         require(len(self.output_weights) == 4 and min(self.output_weights) >= 0
                 and max(self.output_weights) > 0, 'output_weights', self.output_weights,
                 'four weights >= 0, not all zero')
+        require(self.young_crop_weight > 0, 'young_crop_weight', self.young_crop_weight, '> 0')
+        require(self.young_crop_below > 0, 'young_crop_below', self.young_crop_below, '> 0')
         require(self.windows >= 2, 'windows', self.windows, '>= 2')
         require(0 < self.validation_fraction < 0.5, 'validation_fraction',
                 self.validation_fraction, 'in (0, 0.5)')
@@ -80,8 +89,9 @@ class JacobianHistory:
 
 
 class LabelledWindows:
-    """Scaled windows (n, L, 11), their scaled targets y(t+1) (n, 4) and the plant's scaled
-    one-step Jacobians (n, 4, 7), for windows `index` ((episode, t): the window ends at t)."""
+    """Scaled windows (n, L, 11), their scaled targets y(t+1) (n, 4), the plant's scaled
+    one-step Jacobians (n, 4, 7) and the last dry weight [g m-2] (n,), for windows `index`
+    ((episode, t): the window ends at t)."""
 
     def __init__(self, predictor: Predictor, episodes: list[Episode],
                  index: NDArray[np.int64]):
@@ -93,6 +103,7 @@ class LabelledWindows:
         self.x = tensor(fs.transform(raw))
         self.y = tensor(ts.transform(target))
         self.jacobian = tensor(plant_labels(raw[:, -1], fs, ts))
+        self.dry_weight = tensor(raw[:, -1, DRY_WEIGHT_COLUMN])
 
     def __len__(self) -> int:
         return int(self.x.shape[0])
@@ -100,16 +111,20 @@ class LabelledWindows:
 
 def phase_terms(model: RecurrentPredictor, data: LabelledWindows, batch: torch.Tensor,
                 change: torch.Tensor, scale: torch.Tensor, *, create_graph: bool,
-                output_weights: torch.Tensor | None = None
+                output_weights: torch.Tensor | None = None,
+                window_weights: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(one-step error, Jacobian term) on the windows `batch`: the mean squared one-step
-    error in units of `change` (4,), each output's times `output_weights` (4,; none: ones),
+    error in units of `change` (4,), each output's times `output_weights` (4,; none: ones)
+    and each window's times `window_weights` (n,: of all the data's windows; none: ones),
     and the mean over outputs and columns of the squared Jacobian error summed over the
     window's rows, over `scale` (4, 7)."""
     x = data.x[batch]
     squared = ((model(x) - data.y[batch]) / change) ** 2
     if output_weights is not None:
         squared = squared * output_weights
+    if window_weights is not None:
+        squared = squared * window_weights[batch][:, None]
     one_step = torch.mean(squared)
     with torch.enable_grad():
         net = network_jacobian(model, x, create_graph=create_graph)
@@ -151,6 +166,9 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
                                                   (tensors.x, tensors.y, tensors.jacobian))
     change, scale = change.to(device), scale.to(device)
     weights = torch.tensor(config.output_weights, dtype=torch.float32, device=device)
+    data_young, val_young = (young_crop_weights(t.dry_weight, config.young_crop_below,
+                                                config.young_crop_weight).to(device)
+                             for t in (data, val))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, config.steps)
     history = JacobianHistory()
@@ -161,7 +179,8 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
     def validate(step: int) -> None:
         with torch.no_grad():
             terms = [phase_terms(model, val, torch.arange(i, min(i + 512, len(val))), change,
-                                 scale, create_graph=False, output_weights=weights)
+                                 scale, create_graph=False, output_weights=weights,
+                                 window_weights=val_young)
                      for i in range(0, len(val), 512)]
         history.step.append(step)
         history.validation_one_step.append(float(np.mean([float(t[0]) for t in terms])))
@@ -172,7 +191,8 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
                                            replace=False))
         optimiser.zero_grad()
         one_step, jacobian = phase_terms(model, data, batch, change, scale, create_graph=True,
-                                         output_weights=weights)
+                                         output_weights=weights,
+                                         window_weights=data_young)
         (one_step + config.weight * jacobian).backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
         optimiser.step()

@@ -49,6 +49,14 @@ from greenhouse_ros.learning.networks import RecurrentPredictor
 from greenhouse_ros.learning.train import _device, _rows, episode_offsets
 
 U_COLUMNS, Y_COLUMNS, D_COLUMNS = slice(0, 3), slice(3, 7), slice(7, 11)   # FEATURES order
+DRY_WEIGHT_COLUMN = 3
+
+
+def young_crop_weights(dry_weight: torch.Tensor, below: float, weight: float) -> torch.Tensor:
+    """Per-window factor (n,): `weight` where the dry weight [g m-2] (n,) is below `below`,
+    else 1."""
+    return torch.where(dry_weight < below, torch.full_like(dry_weight, weight),
+                       torch.ones_like(dry_weight))
 
 
 @dataclass(frozen=True)
@@ -75,6 +83,12 @@ class RolloutConfig:
     """Weight of the one-step Jacobian error at each pair's base window (0: off)."""
     output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Factor on each output's terms (dry weight, CO2, temperature, humidity)."""
+    young_crop_weight: float = 1.0
+    """Factor on every term of a pair whose base window ends with a young crop (dry weight
+    below `young_crop_below`): a few percent of the data, where growth per step is smallest
+    and a fit to the older crop loses it (1: off)."""
+    young_crop_below: float = 10.0
+    """Dry weight [g m-2] below which a crop counts as young."""
     level_tolerance: tuple[float, float, float, float] = (0.5, 20.0, 0.25, 0.5)
     """Roll-out error of each output that counts as 1 [g m-2, ppm, °C, %], at every stage.
     Temperature and humidity: half the neural MPC's back-off, so an error that would use it up
@@ -101,6 +115,8 @@ class RolloutConfig:
         require(self.jacobian_weight >= 0, 'jacobian_weight', self.jacobian_weight, '>= 0')
         require(len(self.output_weights) == 4 and all(w > 0 for w in self.output_weights),
                 'output_weights', self.output_weights, 'four values > 0')
+        require(self.young_crop_weight > 0, 'young_crop_weight', self.young_crop_weight, '> 0')
+        require(self.young_crop_below > 0, 'young_crop_below', self.young_crop_below, '> 0')
         require(len(self.level_tolerance) == 4 and all(v > 0 for v in self.level_tolerance),
                 'level_tolerance', self.level_tolerance, 'four values > 0')
         require(0 <= self.validation_fraction < 0.5, 'validation_fraction',
@@ -162,7 +178,7 @@ class PairTensors:
     branch_u0 (n, 3): the branch's input at t0; base_rows / branch_rows (n, H, 11): rows
     t0+1..t0+H of each (u, y, d; y is the truth); inputs (n,): the stepped input;
     jacobian (n, 4, 7) with `jacobians`, else None: the plant's scaled dy(t0+1)/d[u, y](t0)
-    (`learning.jacobians`).
+    (`learning.jacobians`); dry_weight (n,): the window's last dry weight [g m-2].
     """
 
     def __init__(self, predictor: Predictor, episodes: list[Episode],
@@ -197,6 +213,7 @@ class PairTensors:
         self.branch_rows = tensor(scale.transform(branch_rows))
         self.branch_u0 = tensor(u_scale)
         self.inputs = torch.as_tensor(inputs)
+        self.dry_weight = tensor(base[:, window - 1, DRY_WEIGHT_COLUMN])
         self.jacobian: torch.Tensor | None = None
         if jacobians:
             self.jacobian = tensor(plant_labels(base[:, window - 1], scale,
@@ -307,7 +324,8 @@ def jacobian_error(net: torch.Tensor, truth: torch.Tensor, scale: torch.Tensor) 
 def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tensor,
                 horizon: int, scales: LossScales, config: RolloutConfig,
                 device: torch.device) -> torch.Tensor:
-    """The three terms on the pairs `batch`, summed with their weights."""
+    """The terms on the pairs `batch`, summed with their weights (the young crop's factor on
+    all but the Jacobian term, which its scales size already)."""
     window = data.window[batch].to(device)
     branch_window = window.clone()
     branch_window[:, -1, U_COLUMNS] = data.branch_u0[batch].to(device)
@@ -325,12 +343,15 @@ def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tenso
                                      device=device)[data.inputs[batch].to(device)]
     error = (branch - base) - (truth_branch - truth_base)
     response = (error / response_scale) ** 2
-    total = torch.mean((level + config.response_weight * response) * weight)
+    young = young_crop_weights(data.dry_weight[batch].to(device), config.young_crop_below,
+                               config.young_crop_weight)
+    total = torch.mean((level + config.response_weight * response) * weight
+                       * young[:, None, None])
     if config.dw_sum_weight:
         dw_scale = torch.as_tensor(scales.dw_sum[:, horizon - 1], dtype=torch.float32,
                                    device=device)[data.inputs[batch].to(device)]
         total = total + config.dw_sum_weight * weight[0] * torch.mean(
-            (error[:, :, 0].sum(dim=1) / dw_scale) ** 2)
+            (error[:, :, 0].sum(dim=1) / dw_scale) ** 2 * young)
     if config.jacobian_weight:
         if data.jacobian is None or scales.jacobian is None:
             raise ValueError('jacobian_weight > 0 needs PairTensors(..., jacobians=True)')

@@ -221,3 +221,44 @@ def test_the_jacobian_phase_brings_the_derivative_to_the_plants_and_keeps_one_st
                       predictor.feature_scaler, predictor.target_scaler)
     _, plain_history = train_jacobian(plain, [episode], index, replace(config, steps=20))
     assert all(np.isfinite(plain_history.validation_one_step))
+
+
+def test_the_young_crop_weight_scales_the_one_step_error_of_young_windows_alone(episode):
+    from greenhouse_ros.errors import ConfigError
+    from greenhouse_ros.learning.jacobian_training import (JacobianConfig, LabelledWindows,
+                                                           phase_terms, train_jacobian)
+    from greenhouse_ros.learning.rollout_training import young_crop_weights
+    from greenhouse_ros.learning.train import windows
+    predictor = tiny_predictor(episode, seed=4)
+    index = windows([episode], 3)
+    data = LabelledWindows(predictor, [episode], index)
+    np.testing.assert_allclose(data.dry_weight.numpy(), episode.y[index[:, 1], 0], rtol=1e-6)
+    below = float(np.median(data.dry_weight.numpy()))   # half the windows young
+    young = young_crop_weights(data.dry_weight, below, 4.0)
+    assert set(young.tolist()) == {1.0, 4.0}
+    assert torch.equal(young == 4.0, data.dry_weight < below)
+    change = torch.tensor(predictor.architecture.change_scale, dtype=torch.float32)
+    scale = torch.as_tensor(jacobian_scales(data.jacobian.double().numpy()), dtype=torch.float32)
+    everything = torch.arange(len(data))
+    with torch.no_grad():
+        plain = phase_terms(predictor.model, data, everything, change, scale,
+                            create_graph=False)
+        weighted = phase_terms(predictor.model, data, everything, change, scale,
+                               create_graph=False, window_weights=young)
+        by_window = torch.mean(((predictor.model(data.x) - data.y) / change) ** 2, dim=1)
+    assert float(weighted[0]) == pytest.approx(float(torch.mean(by_window * young)), rel=1e-6)
+    assert float(weighted[1]) == pytest.approx(float(plain[1]), rel=1e-6)
+    # The phase's own loss carries it: with every window young, its held-out one-step term
+    # before the first step is the factor times the plain one.
+    config = JacobianConfig(steps=10, batch=16, windows=len(index))
+    _, unweighted = train_jacobian(predictor, [episode], index, config)
+    _, all_young = train_jacobian(predictor, [episode], index,
+                                  replace(config, young_crop_weight=3.0, young_crop_below=1e6))
+    assert all_young.validation_one_step[0] == pytest.approx(
+        3.0 * unweighted.validation_one_step[0], rel=1e-6)
+    assert all_young.validation_jacobian[0] == pytest.approx(
+        unweighted.validation_jacobian[0], rel=1e-6)
+    with pytest.raises(ConfigError, match='young_crop_weight=0'):
+        JacobianConfig(young_crop_weight=0)
+    with pytest.raises(ConfigError, match='young_crop_below=-1'):
+        JacobianConfig(young_crop_below=-1)

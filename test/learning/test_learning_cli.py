@@ -72,18 +72,23 @@ def test_rollout_training_from_step_responses_and_the_response_report(tiny_datas
     third = tmp_path / 'jacobian'
     result = run('train', '--data', str(tiny_dataset), '--init', str(first), '--fold', '0',
                  '--jacobian-steps', '20', '--jacobian-windows', '100', '--jacobian-batch', '16',
+                 '--jacobian-young-crop-weight', '4', '--young-crop-below', '12',
                  '--out', str(third), '--no-response-report')
     assert 'Jacobian phase: 20 steps of 16 windows' in result.stdout
     assert "one-step derivative by each input vs the plant's" in result.stdout
     meta = json.loads(third.with_suffix('.json').read_text())
     assert meta['jacobian_phase']['history']['step'][-1] == 20
+    assert meta['jacobian_phase']['config']['young_crop_weight'] == 4.0
+    assert meta['jacobian_phase']['config']['young_crop_below'] == 12.0
     assert len(meta['test_jacobian']['last_row_error']) == 4
     fourth = tmp_path / 'after'
     run('train', '--data', str(tiny_dataset), '--init', str(third), '--fold', '0',
         '--rollout-horizons', '8', '--pairs-per-epoch', '20', '--out', str(fourth),
-        '--no-response-report')
+        '--rollout-young-crop-weight', '3', '--no-response-report')
     meta = json.loads(fourth.with_suffix('.json').read_text())
     assert meta['jacobian_phase']['config']['steps'] == 20 and 'rollout' in meta
+    assert meta['rollout']['config']['young_crop_weight'] == 3.0
+    assert meta['rollout']['config']['young_crop_below'] == 10.0
     wrong = subprocess.run([EXE, 'train', '--data', str(tiny_dataset), '--init', str(first),
                             '--window', '6', '--out', str(tmp_path / 'x')],
                            capture_output=True, text=True, timeout=600)

@@ -127,6 +127,40 @@ def test_the_loss_is_the_three_terms_computed_by_hand(episode):
     assert got == pytest.approx(expected, rel=1e-4)
 
 
+def test_the_young_crop_weight_multiplies_the_terms_of_young_pairs_alone(episode):
+    predictor = tiny_predictor(episode, seed=1)
+    branches = step_responses(episode, StepResponseConfig(count=12, horizon=4, first_row=3),
+                              seed=2)
+    index = PairIndex(np.array([(0, b) for b in range(len(branches))]))
+    data = PairTensors(predictor, [episode], [branches], index, 4, jacobians=True)
+    np.testing.assert_allclose(data.dry_weight.numpy(), episode.y[branches.start, 0],
+                               rtol=1e-6)
+    below = float(np.median(data.dry_weight.numpy()))
+    plain = RolloutConfig(horizons=(4,), response_weight=0.7, dw_sum_weight=0.4,
+                          jacobian_weight=100.0)
+    weighted = replace(plain, young_crop_weight=5.0, young_crop_below=below)
+    scales = loss_scales(data, 4, predictor, plain)
+
+    def loss(config, pairs, scales=scales):
+        with torch.no_grad():
+            return float(pair_losses(predictor.model, data, torch.as_tensor(pairs), 4, scales,
+                                     config, torch.device('cpu')))
+    young = data.dry_weight.numpy() < below
+    assert 0 < young.sum() < len(data)
+    for b in range(len(data)):
+        jacobian = loss(replace(plain, response_weight=0.0, dw_sum_weight=0.0), [b],
+                        replace(scales, level=scales.level * 1e9))   # the Jacobian term alone
+        assert jacobian > 0.01 * loss(plain, [b])   # large enough to tell
+        factor = 5.0 if young[b] else 1.0
+        assert loss(weighted, [b]) == pytest.approx(
+            factor * (loss(plain, [b]) - jacobian) + jacobian, rel=1e-5)
+    every = list(range(len(data)))
+    assert loss(weighted, every) == pytest.approx(
+        np.mean([loss(weighted, [b]) for b in every]), rel=1e-5)
+    with pytest.raises(ConfigError, match='young_crop_weight=0'):
+        RolloutConfig(young_crop_weight=0)
+
+
 def test_training_pairs_never_touch_the_held_out_fold(episode):
     episodes = [episode, episode, episode]
     branches = step_responses(episode, StepResponseConfig(count=60, horizon=6, first_row=5),
