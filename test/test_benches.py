@@ -179,3 +179,21 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
         assert len(row) == 5 and row[-1] == '–'
         model, persistence = (float(v) for v in row[1].split(' (')[0].split(' \\| '))
         assert model > 0 and persistence > 0 and int(row[1].split(' (')[1].rstrip(')')) > 0
+
+
+def test_model_gates_bench_marks_the_gate_a_model_fails_and_exits_1():
+    # The candidate GRU lost the young crop (README, Neural MPC): under the measured outdoor
+    # CO2 its dry weight is no better than persistence; the default passes every gate.
+    from greenhouse_ros.learning.default_models import default_checkpoint, MODELS
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_model_gates.py'),
+                             '--checkpoint', str(default_checkpoint('gru')),
+                             str(MODELS / 'gru_jacobian'), '--no-response'],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 1, result.stdout + result.stderr
+    rows = [line.strip('| ').split(' | ') for line in result.stdout.splitlines()
+            if line.startswith('| ')]
+    assert rows[0] == ['gate', DEFAULTS['gru'], 'gru_jacobian']
+    body = {row[0]: row[1:] for row in rows[1:]}
+    assert len(body) == 8 and not any('✗' in row[0] for row in body.values())
+    assert '✗' in body['measured CO2: dry weight (< 1.00)'][1]
+    assert float(body['measured CO2: dry weight (< 1.00)'][1].rstrip(' ✗')) >= 1.0

@@ -1,21 +1,20 @@
 """The shipped predictors: the paper's architecture, and better than persistence on new data."""
 
-from dataclasses import replace
-
+import numpy as np
 import pytest
 
 from greenhouse_ros.learning.checkpoints import load_checkpoint
-from greenhouse_ros.learning.dataset import plan_scenarios, run_episode
 from greenhouse_ros.learning.default_models import default_checkpoint, load_default, MODELS
 from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
-from greenhouse_ros.learning.train import evaluate, windows
+from greenhouse_ros.learning.train import windows
 
 
 @pytest.fixture(scope='module')
 def unseen_episode():
     # Two days of the MPC on the synthetic weather: neither the data nor the weather source
     # the shipped models were trained on.
-    return run_episode(replace(plan_scenarios(['synthetic'], seed=5)[1], days=2.0))
+    from greenhouse_ros.learning.acceptance import unseen_episode
+    return unseen_episode()
 
 
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
@@ -27,62 +26,31 @@ def test_shipped_model_is_the_papers_network_and_small(arch):
 
 
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
-def test_shipped_model_beats_persistence_on_an_unseen_episode(arch, unseen_episode):
-    predictor = load_default(arch)
-    result = evaluate(predictor, [unseen_episode], windows([unseen_episode],
-                                                           predictor.architecture.window))
-    assert result.rmse_scaled < result.persistence_rmse_scaled / 1.5, result
-    # Temperature and humidity, the climate the controller must keep, are predicted better.
-    for j in (2, 3):
-        assert result.rmse_physical[j] < result.persistence_rmse_physical[j], result
-
-
-@pytest.fixture(scope='module')
-def measured_co2_episode():
-    # The MPC on synthetic weather whose outdoor CO2 varies as in a measured record (WUR 2014
-    # spans 343-702 ppm), where KNMI-trained networks used to see a constant 400 ppm.
-    import numpy as np
-
-    from greenhouse_ros.closed_loop import run_closed_loop
-    from greenhouse_ros.learning.dataset import Episode, vary_outdoor_co2
-    from greenhouse_ros.wiring import make_controller, make_weather
-    weather = vary_outdoor_co2(make_weather('synthetic', days=2.0), seed=11)
-    trajectory = run_closed_loop(make_controller('mpc'), weather)
-    u = trajectory.u.copy()
-    u[-1] = u[-2]
-    assert np.ptp(trajectory.d[:, 1]) > 5e-5   # the outdoor CO2 does vary
-    return Episode(d=trajectory.d, u=u, y=trajectory.y)
-
-
-@pytest.mark.parametrize('arch', ['gru', 'lstm'])
-def test_shipped_model_predicts_growth_under_varying_outdoor_co2(arch, measured_co2_episode):
-    predictor = load_default(arch)
-    episode = measured_co2_episode
-    result = evaluate(predictor, [episode], windows([episode], predictor.architecture.window))
-    # Every output, dry weight included (the economic objective), beats persistence; the
-    # climate by a wide margin.
-    for j in range(4):
-        assert result.rmse_physical[j] < result.persistence_rmse_physical[j], result
-    for j in (1, 2, 3):
-        assert result.rmse_physical[j] < result.persistence_rmse_physical[j] / 2.5, result
+def test_shipped_model_beats_persistence_one_step_ahead_on_records_it_never_saw(arch):
+    """On the unseen record the scaled error of all outputs below persistence's / 1.5 and the
+    climate the controller keeps (temperature, RH) below persistence's; under an outdoor CO2
+    that varies as measured, every output, dry weight included (the economic objective),
+    below persistence's and the climate by a wide margin (`learning.acceptance`)."""
+    from greenhouse_ros.learning.acceptance import (all_passed, gates_markdown,
+                                                    measured_co2_episode, one_step_gates)
+    assert np.ptp(measured_co2_episode().d[:, 1]) > 5e-5   # the outdoor CO2 does vary
+    gates = one_step_gates(load_default(arch))
+    assert [g.limit for g in gates] == pytest.approx([1 / 1.5, float('inf'), 1, 1, 1, 0.4,
+                                                      0.4, 0.4])
+    assert all_passed(gates), gates_markdown({arch: gates})
 
 
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
 def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch):
     """What the input-response benchmark holds the shipped models to (README, "Shipped
-    models"): the climate's answer to heating, ventilation and CO2 dosing right in sign at
-    every benchmark state, dry weight's answer to heating at night within 30 % of van
-    Henten's, and the signs of at least 80 % of all checks. Dry weight's answer to CO2 by day
-    is not held here: it is not right yet (README)."""
-    from greenhouse_ros.learning.neural_prediction import NeuralPrediction
-    from greenhouse_ros.learning.response import response_report, RESPONSE_HORIZONS
-    report = response_report(NeuralPrediction(load_default(arch)), arch)
-    for steps in RESPONSE_HORIZONS:
-        for which, output in (('u_heat', 'y_temp'), ('u_vent', 'y_temp'), ('u_co2', 'y_co2')):
-            assert report.pair(which, output, steps).sign_agreement == 1.0, (which, output)
-    errors = report.key_errors()
-    assert errors['dw_heat_night_3h'] < 0.3 and errors['dw_heat_night_6h'] < 0.3, errors
-    assert report.summary()['sign_agreement'] >= 0.8
+    models"; `acceptance.response_gates`): the climate's answer to heating, ventilation and
+    CO2 dosing right in sign at every benchmark state, dry weight's answer to heating at night
+    within 30 % of van Henten's, and the signs of at least 80 % of all checks. Dry weight's
+    answer to CO2 by day is not held here: it is not right yet (README)."""
+    from greenhouse_ros.learning.acceptance import all_passed, gates_markdown, response_gates
+    gates = response_gates(load_default(arch), arch)
+    assert len(gates) == 2 * 3 + 2 + 1 + 1
+    assert all_passed(gates), gates_markdown({arch: gates})
 
 
 CANDIDATE = MODELS / 'gru_jacobian'
@@ -92,8 +60,7 @@ until it is as good one step ahead."""
 
 def test_the_candidate_gru_has_the_plants_derivative_where_the_default_has_not(
         unseen_episode):
-    from greenhouse_ros.learning.neural_prediction import NeuralPrediction
-    from greenhouse_ros.learning.response import response_report, RESPONSE_HORIZONS
+    from greenhouse_ros.learning.acceptance import gates_markdown, response_gates
     from greenhouse_ros.learning.rollout_training import jacobian_fidelity
     candidate, default = load_checkpoint(CANDIDATE), load_default('gru')
     assert parameter_count(candidate.model) == parameter_count(default.model)
@@ -106,11 +73,8 @@ def test_the_candidate_gru_has_the_plants_derivative_where_the_default_has_not(
     for key in ('last_row_error', 'older_rows_effect'):
         for c in range(3):
             assert new[key][0][c] < 0.5 * old[key][0][c], (key, c, new, old)
-    report = response_report(NeuralPrediction(candidate), 'gru')
-    for steps in RESPONSE_HORIZONS:
-        for which, output in (('u_heat', 'y_temp'), ('u_vent', 'y_temp'), ('u_co2', 'y_co2')):
-            assert report.pair(which, output, steps).sign_agreement == 1.0, (which, output)
-    errors = report.key_errors()
-    assert errors['dw_heat_night_3h'] < 0.3 and errors['dw_heat_night_6h'] < 0.3, errors
-    assert errors['dw_co2_day_3h'] < 0.6, errors   # the default GRU: 1.46
-    assert report.summary()['sign_agreement'] >= 0.85
+    gates = {g.what: g for g in response_gates(candidate, 'gru')}
+    assert all(g.passed for g in gates.values()), gates_markdown(
+        {'candidate': list(gates.values())})
+    assert gates['dw_co2_day_3h (reported)'].value < 0.6, gates   # the default GRU: 1.46
+    assert gates['all signs'].value >= 0.85, gates
