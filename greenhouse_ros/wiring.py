@@ -53,6 +53,17 @@ def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
     return load_weather(Path(source), start=start, days=days)
 
 
+def _mpc_configs(horizon: int, max_wall_time_s: float, neural: MPCConfig | None = None
+                 ) -> tuple[MPCConfig, MPCConfig]:
+    """(the neural MPC's config: `neural` or NEURAL_MPC, the van Henten MPC's: its fallback
+    with the neural one's bounds, a dataset episode varies them), at this horizon and wall
+    time. One builder for make_controller and controller_identity, so that what a controller
+    is built from and what its identity names cannot drift apart."""
+    config = replace(neural or NEURAL_MPC, horizon=horizon, max_wall_time_s=max_wall_time_s)
+    return config, MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s,
+                             bounds=config.bounds)
+
+
 def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0,
                     backend: str = 'casadi', checkpoint: str = '',
                     mpc_config: MPCConfig | None = None,
@@ -70,8 +81,8 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
                               'runs in-process only (simulate, bench table)')
         return OracleController(weather)
     if name == 'mpc':
-        return EconomicMPC(VanHentenPrediction(),
-                           MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s))
+        return EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=horizon,
+                                                            max_wall_time_s=max_wall_time_s))
     if name == 'rule':
         return RuleBasedController()
     if name in NEURAL:
@@ -83,13 +94,9 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
         if predictor.architecture.arch != name:
             raise ConfigError(f'checkpoint={checkpoint!r}: holds a '
                               f'{predictor.architecture.arch}, not a {name}')
-        config = replace(mpc_config or NEURAL_MPC, horizon=horizon,
-                         max_wall_time_s=max_wall_time_s)
+        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config)
         neural = EconomicMPC(NeuralPrediction(predictor, backend=backend), config)
-        # The fallback MPC keeps the neural one's bounds (a dataset episode varies them).
-        fallback_mpc = EconomicMPC(VanHentenPrediction(),
-                                   MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s,
-                                             bounds=config.bounds))
+        fallback_mpc = EconomicMPC(VanHentenPrediction(), fallback)
         backups: list[Controller] = [fallback_mpc, RuleBasedController()]
         return FallbackChain(neural, backups, ('van_henten_mpc', 'rule'))
     raise ConfigError(f'controller={name!r}: expected one of '
@@ -97,7 +104,8 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
 
 
 def controller_identity(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0,
-                        backend: str = 'casadi', checkpoint: str = '') -> dict[str, str]:
+                        backend: str = 'casadi', checkpoint: str = '',
+                        mpc_config: MPCConfig | None = None) -> dict[str, str]:
     """What make_controller's controller of these arguments depends on, as text: its
     settings (the dataclasses' repr) and, for a neural one, the SHA-256 of its checkpoint's
     files and the back-end. Equal identities build the same controller from the same code;
@@ -106,18 +114,18 @@ def controller_identity(name: str, *, horizon: int = 24, max_wall_time_s: float 
         return {'controller': name, 'settings': repr(OracleConfig())}
     if name == 'rule':
         return {'controller': name, 'settings': repr(RuleConfig())}
-    mpc = MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s)
     if name == 'mpc':
-        return {'controller': name, 'settings': repr(mpc)}
+        return {'controller': name, 'settings': repr(MPCConfig(
+            horizon=horizon, max_wall_time_s=max_wall_time_s))}
     if name in NEURAL:
         from greenhouse_ros.learning.checkpoints import checkpoint_files
         from greenhouse_ros.learning.default_models import default_checkpoint
         files = checkpoint_files(checkpoint or default_checkpoint(name))
-        config = replace(NEURAL_MPC, horizon=horizon, max_wall_time_s=max_wall_time_s)
+        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config)
         return {'controller': name, 'settings': repr(config), 'backend': backend,
                 'checkpoint': ' '.join(f'{f.name}:{hashlib.sha256(f.read_bytes()).hexdigest()}'
                                        for f in files),
-                'fallback': repr(replace(mpc, bounds=config.bounds))}
+                'fallback': repr(fallback)}
     raise ConfigError(f'controller={name!r}: expected one of '
                       f'{", ".join(CONTROLLERS + OFFLINE)}')
 

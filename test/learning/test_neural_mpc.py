@@ -183,3 +183,25 @@ def test_single_and_multiple_shooting_pose_the_same_neural_nlp(recorded, weather
         difference = (np.asarray(nlp_fg(x_ms + e, p_ms)[1]) -
                       np.asarray(nlp_fg(x_ms - e, p_ms)[1])).ravel() / (2 * step)
         np.testing.assert_allclose(jacobian[:, column], difference, atol=1e-6)
+
+
+def test_a_controllers_identity_names_the_settings_it_is_built_from():
+    # bench table reuses a kept run only when its identity is this one: what the identity
+    # names must be what make_controller builds, primary and fallback alike.
+    from dataclasses import replace
+
+    from greenhouse_ros.control.constraints import OutputBounds
+    from greenhouse_ros.wiring import controller_identity
+    custom = replace(NEURAL_MPC, q_y=2 * NEURAL_MPC.q_y, bounds=OutputBounds(rh_max_pct=80.0))
+    for config in (None, custom):
+        chain = make_controller('gru', horizon=SHORT, max_wall_time_s=3.0, mpc_config=config)
+        identity = controller_identity('gru', horizon=SHORT, max_wall_time_s=3.0,
+                                       mpc_config=config)
+        assert identity['settings'] == repr(chain.primary.config)
+        assert identity['fallback'] == repr(chain.backups[0][1].config)
+        assert chain.backups[0][1].config.bounds == chain.primary.config.bounds
+    mpc = make_controller('mpc', horizon=SHORT, max_wall_time_s=3.0)
+    assert controller_identity('mpc', horizon=SHORT, max_wall_time_s=3.0)['settings'] == repr(
+        mpc.config)
+    assert controller_identity('gru', horizon=SHORT)['settings'] != controller_identity(
+        'gru', horizon=SHORT, mpc_config=custom)['settings']
