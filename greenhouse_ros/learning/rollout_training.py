@@ -84,9 +84,10 @@ class RolloutConfig:
     output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Factor on each output's terms (dry weight, CO2, temperature, humidity)."""
     young_crop_weight: float = 1.0
-    """Factor on every term of a pair whose base window ends with a young crop (dry weight
-    below `young_crop_below`): a few percent of the data, where growth per step is smallest
-    and a fit to the older crop loses it (1: off)."""
+    """Factor on the roll-out, response and dry-weight-sum terms of a pair whose base window
+    ends with a young crop (dry weight below `young_crop_below`): a few percent of the data,
+    where growth per step is smallest and a fit to the older crop loses it (1: off). Not on
+    the Jacobian term, whose scales size every entry already."""
     young_crop_below: float = 10.0
     """Dry weight [g m-2] below which a crop counts as young."""
     level_tolerance: tuple[float, float, float, float] = (0.5, 20.0, 0.25, 0.5)
