@@ -6,6 +6,7 @@ import pytest
 
 from greenhouse_ros.cli.main import main
 from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.learning.default_models import DEFAULTS
 from greenhouse_ros.scenarios import load_scenario, SCENARIOS
 
 
@@ -72,7 +73,7 @@ def test_bench_table_writes_ours_beside_the_papers_and_resumes(tmp_path, capsys)
     assert all(r['solve_time_total_s'] > 0 for r in again['ours'])
     # A kept run made otherwise is rerun, and the table says which and why; the others stay.
     kept = json.loads((folder / 'gru6' / 'run.json').read_text())
-    assert kept['controller'] == 'gru' and 'gru_rollout.pt:' in kept['checkpoint']
+    assert kept['controller'] == 'gru' and f"{DEFAULTS['gru']}.pt:" in kept['checkpoint']
     assert kept['weather']['rows'] == 24 and len(kept['weather']['sha256']) == 64
     (folder / 'gru6' / 'run.json').write_text(json.dumps({**kept, 'settings': 'older'}))
     (folder / 'rule' / 'run.json').unlink()

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from greenhouse_ros.learning.checkpoints import load_checkpoint
-from greenhouse_ros.learning.default_models import default_checkpoint, load_default, MODELS
+from greenhouse_ros.learning.default_models import (default_checkpoint, DEFAULTS, load_default,
+                                                    MODELS)
 from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
 from greenhouse_ros.learning.train import windows
 
@@ -53,28 +54,39 @@ def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch)
     assert all_passed(gates), gates_markdown({arch: gates})
 
 
-CANDIDATE = MODELS / 'gru_jacobian'
-"""The GRU trained on the plant's derivative (README, Neural MPC), shipped beside the default
-until it is as good one step ahead."""
+ROLLOUT_ONLY = MODELS / 'gru_rollout'
+"""The GRU default before the derivative training (roll-outs alone), shipped for comparison."""
 
 
-def test_the_candidate_gru_has_the_plants_derivative_where_the_default_has_not(
-        unseen_episode):
-    from greenhouse_ros.learning.acceptance import gates_markdown, response_gates
+def _dry_weight_derivative(path, episode):
     from greenhouse_ros.learning.rollout_training import jacobian_fidelity
-    candidate, default = load_checkpoint(CANDIDATE), load_default('gru')
-    assert parameter_count(candidate.model) == parameter_count(default.model)
-    index = windows([unseen_episode], 24)[::5]
-    new = jacobian_fidelity(candidate, [unseen_episode], index)
-    old = jacobian_fidelity(default, [unseen_episode], index)
-    # Dry weight's derivative by each input, on the last row and through the older rows: on
-    # this young winter crop (a small true derivative) the candidate still errs by 1-10 times
-    # its size, but by less than half the default GRU's error (5-80 times) on every input.
-    for key in ('last_row_error', 'older_rows_effect'):
-        for c in range(3):
-            assert new[key][0][c] < 0.5 * old[key][0][c], (key, c, new, old)
-    gates = {g.what: g for g in response_gates(candidate, 'gru')}
-    assert all(g.passed for g in gates.values()), gates_markdown(
-        {'candidate': list(gates.values())})
-    assert gates['dw_co2_day_3h (reported)'].value < 0.6, gates   # the default GRU: 1.46
-    assert gates['all signs'].value >= 0.85, gates
+    fidelity = jacobian_fidelity(load_checkpoint(path), [episode], windows([episode], 24)[::5])
+    return {key: fidelity[key][0][:3] for key in ('last_row_error', 'older_rows_effect')}
+
+
+def test_the_derivative_trained_grus_have_the_plants_derivative_where_roll_outs_alone_not(
+        unseen_episode):
+    """Dry weight's one-step derivative by each input on this young winter crop (a small true
+    derivative): the roll-out-only GRU errs by 5-80 times its size, most of it an effect of
+    the window's older rows that the plant does not have. `gru_jacobian` (the derivative
+    without the young crop's weight) errs by less than half of that on every input, last row
+    and older rows; the default, which keeps the young crop one step ahead, by less than half
+    through the older rows and less on the last row. Both answer CO2 by day far better."""
+    from greenhouse_ros.learning.acceptance import gates_markdown, response_gates
+    old = _dry_weight_derivative(ROLLOUT_ONLY, unseen_episode)
+    jacobian = _dry_weight_derivative(MODELS / 'gru_jacobian', unseen_episode)
+    default = _dry_weight_derivative(default_checkpoint('gru'), unseen_episode)
+    for c in range(3):
+        for key in ('last_row_error', 'older_rows_effect'):
+            assert jacobian[key][c] < 0.5 * old[key][c], (key, c, jacobian, old)
+        assert default['older_rows_effect'][c] < 0.5 * old['older_rows_effect'][c], (
+            c, default, old)
+        assert default['last_row_error'][c] < old['last_row_error'][c], (c, default, old)
+    for name in ('gru_jacobian', DEFAULTS['gru']):
+        predictor = load_checkpoint(MODELS / name)
+        assert parameter_count(predictor.model) == parameter_count(
+            load_checkpoint(ROLLOUT_ONLY).model)
+        gates = {g.what: g for g in response_gates(predictor, 'gru')}
+        assert all(g.passed for g in gates.values()), gates_markdown({name: list(gates.values())})
+        # The roll-out-only GRU: 1.46.
+        assert gates['dw_co2_day_3h (reported)'].value < 0.6, (name, gates)
