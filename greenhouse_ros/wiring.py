@@ -84,8 +84,8 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
                               'runs in-process only (simulate, bench table)')
         return OracleController(weather)
     if name == 'mpc':
-        return EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=horizon,
-                                                            max_wall_time_s=max_wall_time_s))
+        return EconomicMPC(VanHentenPrediction(),
+                           MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s))
     if name == 'rule':
         return RuleBasedController()
     if name in NEURAL:

@@ -119,7 +119,8 @@ def test_settings_bench_reads_margins_along_the_horizon():
     assert config.tightening == replace(settings.NEURAL_MPC.tightening, temp_c=(0.1, 0.5),
                                         rh_pct=(0.4, 1.0), profile='linear')
     assert config.bounds == settings.NEURAL_MPC.bounds   # the scored bounds are untouched
-    none = settings.config_from('tighten_temp=0:0,tighten_rh=0:0,move_weight=10')
+    none = settings.config_from('tighten_temp=0:0,tighten_rh=0:0,tighten_temp_high=0:0,'
+                                'tighten_co2=0:0,move_weight=10')
     assert none.tightening == BoundTightening() and none.move_weight == 10.0
     upper = settings.config_from('day_high=19.5,night_high=14.5,co2_max=980')
     assert upper.bounds.day_temp_c == (15.0, 19.5) and upper.bounds.night_temp_c == (10.0, 14.5)

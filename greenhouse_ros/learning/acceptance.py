@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
-
 from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import Episode, plan_scenarios, run_episode
 from greenhouse_ros.learning.train import evaluate, Evaluation, windows
