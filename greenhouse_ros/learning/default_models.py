@@ -8,13 +8,13 @@ from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.checkpoints import load_checkpoint, Predictor
 
 MODELS = Path(__file__).resolve().parents[1] / 'models'
-DEFAULTS = {'gru': 'gru_jacobian_young', 'lstm': 'lstm_rollout'}
+DEFAULTS = {'gru': 'gru_jacobian_young', 'lstm': 'lstm_jacobian_young'}
 """The neural MPC's predictor of each family when none is given; others ship beside them
-(models/MODEL_CARD.md). `gru_jacobian_young`: trained on roll-outs of the MPC's own
-prediction, then on the plant's one-step derivative with the young crop weighted;
-`lstm_rollout`: on roll-outs alone, because `lstm_jacobian_young` (the GRU's recipe) misses a
-response gate (`learning.acceptance`). `gru_rollout`, the GRU default before, and
-`gru_jacobian` (the derivative without the young crop's weight) ship for comparison."""
+(models/MODEL_CARD.md). Both defaults: trained on roll-outs of the MPC's own prediction, then
+on the plant's one-step derivative with the young crop weighted, then roll-out epochs with
+that term kept (young-crop pairs x30 for the GRU, x10 for the LSTM). `gru_rollout` and
+`lstm_rollout`, the defaults before (roll-outs alone), and `gru_jacobian` (the derivative
+without the young crop's weight) ship for comparison."""
 
 
 def default_checkpoint(arch: str) -> Path:
