@@ -90,3 +90,17 @@ def test_the_derivative_trained_grus_have_the_plants_derivative_where_roll_outs_
         assert all(g.passed for g in gates.values()), gates_markdown({name: list(gates.values())})
         # The roll-out-only GRU: 1.46.
         assert gates['dw_co2_day_3h (reported)'].value < 0.6, (name, gates)
+
+
+def test_the_default_lstm_has_the_plants_derivative_where_the_roll_out_lstm_has_not(
+        unseen_episode):
+    """The same on the LSTM: `lstm_rollout` errs by 8-123 times the size of dry weight's
+    derivative by the inputs on this young crop; the default, trained on the plant's
+    derivative with the young crop weighted, by less than half of that through the older rows
+    and less on the last row."""
+    old = _dry_weight_derivative(MODELS / 'lstm_rollout', unseen_episode)
+    default = _dry_weight_derivative(default_checkpoint('lstm'), unseen_episode)
+    for c in range(3):
+        assert default['older_rows_effect'][c] < 0.5 * old['older_rows_effect'][c], (
+            c, default, old)
+        assert default['last_row_error'][c] < old['last_row_error'][c], (c, default, old)
