@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from greenhouse_ros.learning.acceptance import (gates_markdown, one_step_gates,
+from greenhouse_ros.learning.acceptance import (all_passed, gates_markdown, one_step_gates,
                                                 response_gates)
 from greenhouse_ros.learning.checkpoints import load_checkpoint
 from greenhouse_ros.learning.default_models import DEFAULTS, load_default
@@ -36,7 +36,7 @@ def main() -> int:
         if not args.no_response:
             gates[name] += response_gates(predictor, predictor.architecture.arch)
     print(gates_markdown(gates))
-    return 0 if all(g.passed for row in gates.values() for g in row) else 1
+    return 0 if all(all_passed(row) for row in gates.values()) else 1
 
 
 if __name__ == '__main__':

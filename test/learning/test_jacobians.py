@@ -177,6 +177,13 @@ def test_fidelity_is_zero_on_older_rows_for_a_one_row_window_and_matches_its_par
     assert got['windows'] == len(index) and got['columns'][0] == 'u_co2'
 
 
+def _phase_inputs(predictor, data):
+    """phase_terms' change scale, Jacobian scales and every window's index for `data`."""
+    change = torch.tensor(predictor.architecture.change_scale, dtype=torch.float32)
+    scale = torch.as_tensor(jacobian_scales(data.jacobian.double().numpy()), dtype=torch.float32)
+    return change, scale, torch.arange(len(data))
+
+
 def test_the_jacobian_phase_brings_the_derivative_to_the_plants_and_keeps_one_step(episode):
     from greenhouse_ros.errors import ConfigError
     from greenhouse_ros.learning.jacobian_training import (JacobianConfig, LabelledWindows,
@@ -191,9 +198,7 @@ def test_the_jacobian_phase_brings_the_derivative_to_the_plants_and_keeps_one_st
     assert history.validation_one_step[-1] < history.validation_one_step[0]
     # The terms as defined, on every window, before and after.
     data = LabelledWindows(predictor, [episode], index)
-    change = torch.tensor(predictor.architecture.change_scale, dtype=torch.float32)
-    scale = torch.as_tensor(jacobian_scales(data.jacobian.double().numpy()), dtype=torch.float32)
-    everything = torch.arange(len(data))
+    change, scale, everything = _phase_inputs(predictor, data)
     with torch.no_grad():
         before = phase_terms(predictor.model, data, everything, change, scale,
                              create_graph=False)
@@ -237,9 +242,7 @@ def test_the_young_crop_weight_scales_the_one_step_error_of_young_windows_alone(
     young = young_crop_weights(data.dry_weight, below, 4.0)
     assert set(young.tolist()) == {1.0, 4.0}
     assert torch.equal(young == 4.0, data.dry_weight < below)
-    change = torch.tensor(predictor.architecture.change_scale, dtype=torch.float32)
-    scale = torch.as_tensor(jacobian_scales(data.jacobian.double().numpy()), dtype=torch.float32)
-    everything = torch.arange(len(data))
+    change, scale, everything = _phase_inputs(predictor, data)
     with torch.no_grad():
         plain = phase_terms(predictor.model, data, everything, change, scale,
                             create_graph=False)
