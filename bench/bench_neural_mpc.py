@@ -30,8 +30,13 @@ PRODUCTION_S = NEURAL_MPC.max_wall_time_s
 (and the run ends in minutes)."""
 BACKENDS = {
     'casadi back-end, RTI (default)': ('casadi', NEURAL_MPC, GENEROUS_S),
-    'l4casadi back-end, RTI': ('l4casadi', replace(NEURAL_MPC, parallel_threads=1), GENEROUS_S),
+    'casadi back-end, RTI, 1 thread': ('casadi', replace(NEURAL_MPC, parallel_threads=1),
+                                       GENEROUS_S),
+    'l4casadi back-end, RTI': ('l4casadi', NEURAL_MPC, GENEROUS_S),
 }
+"""The l4casadi back-end evaluates the N stages in one batched libtorch call (its own
+threads), so `parallel_threads` does not apply to it; the casadi back-end on one thread is
+its like-for-like comparison."""
 SOLVERS = {
     'casadi, RTI, HiGHS at its own 1e-7 tolerance': ('casadi', replace(
         NEURAL_MPC, qp_feasibility_tolerance=1e-7), GENEROUS_S),

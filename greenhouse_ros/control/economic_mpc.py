@@ -337,6 +337,14 @@ class EconomicMPC:
             return function.map(self.config.horizon, 'thread', threads)
         return function.map(self.config.horizon)
 
+    def _stage_networks(self, model: WindowModel) -> ca.Function:
+        """The N stages' networks as one Function, windows (11, L N) -> outputs (4, N): the
+        model's own batched build where it has one (`batched_network`, l4casadi's), else its
+        `network` mapped over the stages."""
+        batched = getattr(model, 'batched_network', None)
+        function = batched(self.config.horizon) if callable(batched) else None
+        return function if function is not None else self._map(model.network)
+
     def _windows(self, z0: ca.MX, u: ca.MX, y: ca.MX, d: ca.MX) -> ca.MX:
         """The network's N input windows side by side (11, L N): each ends at k+j with the
         planned u(k+j), y(k+j) (measured for j = 0, else lifted) and the forecast d(k+j)."""
@@ -356,7 +364,7 @@ class EconomicMPC:
         costs one block-diagonal Jacobian of the N independent networks: the constraints are
         linear in the network outputs and the windows are linear in x.
         """
-        network = self._map(cast(WindowModel, self.prediction).network)
+        network = self._stage_networks(cast(WindowModel, self.prediction))
         w_in = ca.MX.sym('windows', windows.shape[0], windows.shape[1])
         network_jacobian = ca.Function('network_jacobian', [w_in],
                                        [ca.jacobian(ca.vec(network(w_in)), ca.vec(w_in))])

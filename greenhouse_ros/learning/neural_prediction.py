@@ -57,6 +57,7 @@ class NeuralPrediction:
             from greenhouse_ros.learning.l4casadi_network import l4casadi_function
             self.network = l4casadi_function(predictor)
         self._transition = self._build_transition()
+        self._batched: dict[int, ca.Function] = {}
 
     # ---- PredictionModel ----
     def initial_condition(self, history: History) -> NDArray[np.float64]:
@@ -66,6 +67,18 @@ class NeuralPrediction:
     @property
     def transition(self) -> ca.Function:
         return self._transition
+
+    def batched_network(self, horizon: int) -> ca.Function | None:
+        """The network on `horizon` windows side by side in one call, (11, L N) -> (4, N),
+        where the back-end has one: l4casadi's batched build (one libtorch call and one
+        block-diagonal Jacobian for the N stages instead of N calls; built once per N and
+        cached). None for 'casadi', whose `network` the MPC maps over the stages."""
+        if self.backend == 'casadi':
+            return None
+        if horizon not in self._batched:
+            from greenhouse_ros.learning.l4casadi_network import l4casadi_function
+            self._batched[horizon] = l4casadi_function(self.predictor, batch=horizon)
+        return self._batched[horizon]
 
     # ---- windows ----
     def window_columns(self, history: History) -> NDArray[np.float64]:

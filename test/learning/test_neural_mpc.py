@@ -61,6 +61,47 @@ def test_casadi_and_l4casadi_backends_give_the_same_first_move(arch, recorded, w
     assert 0 < np.max(moves[0] / InputLimits().upper) < 1
 
 
+def test_the_batched_jacobian_sparsity_is_l4casadis_own():
+    l4casadi = pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
+    from greenhouse_ros.learning.l4casadi_network import block_diagonal_jacobian_ccs
+    for batch, n_in, n_out in [(1, 3, 2), (3, 5, 2), (2, 2, 7), (SHORT, 264, 4)]:
+        expected, _ = l4casadi.L4CasADi.generate_block_diagonal_ccs(batch, n_in, n_out)
+        assert block_diagonal_jacobian_ccs(batch, n_in, n_out) == expected
+    # And it is block-diagonal: output row (b, o) depends on input (b, i) only.
+    ccs = block_diagonal_jacobian_ccs(3, 5, 2)
+    pattern = np.array(ca.Sparsity(ccs[0], ccs[1], ccs[2:2 + 3 * 5 + 1],
+                                   ccs[2 + 3 * 5 + 1:])).astype(bool)
+    batch_of_row, batch_of_column = np.arange(6) % 3, np.arange(15) % 3
+    assert np.array_equal(pattern, batch_of_row[:, None] == batch_of_column[None, :])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('arch', ['gru', 'lstm'])
+def test_the_batched_l4casadi_network_equals_the_mapped_one(arch):
+    # The MPC's N stages in one libtorch call give what N calls of the one-window network
+    # give, values and Jacobian (both float32 inside).
+    pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
+    prediction = NeuralPrediction(load_default(arch), backend='l4casadi')
+    batched = prediction.batched_network(SHORT)
+    assert batched is prediction.batched_network(SHORT)   # built once per horizon
+    mapped = prediction.network.map(SHORT)
+    low, high = prediction.feature_low, prediction.feature_high
+    windows = low[:, None] + (high - low)[:, None] * np.random.default_rng(3).uniform(
+        0.1, 0.9, (11, prediction.window * SHORT))
+    w = ca.MX.sym('w', *windows.shape)
+    results = [ca.Function('f', [w], [f(w), ca.jacobian(ca.vec(f(w)), ca.vec(w))])(windows)
+               for f in (batched, mapped)]
+    y_batched, y_mapped = (np.array(r[0]) for r in results)
+    assert y_batched.shape == (4, SHORT)
+    assert np.allclose(y_batched, y_mapped, rtol=1e-5, atol=1e-6 * prediction.y_scale.max())
+    j_batched, j_mapped = (np.array(r[1]) for r in results)
+    assert np.abs(j_batched - j_mapped).max() < 1e-5 * np.abs(j_mapped).max()
+    # Stage j's outputs depend on window j alone.
+    stage_of_row = np.arange(4 * SHORT) // 4
+    stage_of_column = np.arange(windows.size) // (11 * prediction.window)
+    assert not np.any(j_batched[stage_of_row[:, None] != stage_of_column[None, :]])
+
+
 @pytest.mark.parametrize('name', ['gru', 'lstm'])
 def test_neural_controllers_respect_bounds_and_rate_limits_on_every_step(name, weather):
     controller = make_controller(name, horizon=SHORT)
