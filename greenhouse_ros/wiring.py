@@ -37,13 +37,18 @@ NEURAL_MPC = MPCConfig(
     rti_method='direct',
     # Back-off: the plan keeps inside the temperature minimum and the RH maximum by a margin
     # for the network's prediction error (models/MODEL_CARD.md); the plant is scored on the
-    # true bounds. Half a degree and 1 % at every stage kept violations under 0.2 % on
-    # paper-week and season-40. A network trained on the plant's derivative (both defaults)
-    # lets the optimiser ride Tmax and the CO2 maximum by day, and its small errors put the
-    # house just over them (the default GRU: 2.5-6.7 % of the steps too hot, 9.6-11.3 % above
-    # 1000 ppm on the 40-day scenarios); 0.2 °C and 15 ppm inside them take that to 0-4.4 %
-    # and 0.2-1.0 % for 0.5 % of EPI (README, "Back-off").
-    tightening=BoundTightening(temp_c=(0.5, 0.5), rh_pct=(1.0, 1.0), temp_high_c=(0.2, 0.2),
+    # true bounds. The error grows along the roll-out (the default GRU: 0.07 °C one step
+    # ahead, 0.37 °C after 24) and the plant lives only through the first stages of a plan,
+    # so the margin grows too: 0.15 -> 0.5 °C and 0.5 -> 1 % (sqrt of the stage). Against the
+    # flat 0.5 °C / 1 % GRU24 gained 0.9-1.3 % of EPI on the 40-day scenarios (4.892 -> 4.950
+    # synthetic-40, 5.566 -> 5.616 season-40) with violations under 0.3 %; 0.1 °C / 0.3 % at
+    # the first stage gave 1.0 % temperature violations (README, "Back-off"). A network
+    # trained on the plant's derivative (both defaults) lets the optimiser ride Tmax and the
+    # CO2 maximum by day, and its small errors put the house just over them (the default GRU:
+    # 2.5-6.7 % of the steps too hot, 9.6-11.3 % above 1000 ppm on the 40-day scenarios);
+    # 0.2 °C and 15 ppm inside them take that to 0-4.4 % and 0.2-1.0 % for 0.5 % of EPI (a
+    # margin growing from 0.1 °C / 10 ppm put more steps over them).
+    tightening=BoundTightening(temp_c=(0.15, 0.5), rh_pct=(0.5, 1.0), temp_high_c=(0.2, 0.2),
                                co2_ppm=(15.0, 15.0)))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
 
