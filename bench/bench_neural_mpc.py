@@ -1,6 +1,7 @@
 """The neural MPC's back-ends and solvers, measured side by side in one run.
 
 Usage: python bench/bench_neural_mpc.py [--days 1] [--arch gru] [--horizon 24] [--solvers]
+       [--repeat R]
 Runs the closed loop on the embedded synthetic default (from 2014-02-09) with the shipped
 network for each variant and prints the median / p90 solve time per step, the scores that the
 solver choice moves (EPI, violations, dry matter), and each variant's time ratio to the
@@ -12,6 +13,7 @@ the variant's own previous plan (or holds the input), and the fallback column co
 import argparse
 from dataclasses import replace
 import time
+from typing import Any
 
 import numpy as np
 
@@ -30,13 +32,15 @@ PRODUCTION_S = NEURAL_MPC.max_wall_time_s
 (and the run ends in minutes)."""
 BACKENDS = {
     'casadi back-end, RTI (default)': ('casadi', NEURAL_MPC, GENEROUS_S),
-    'casadi back-end, RTI, 1 thread': ('casadi', replace(NEURAL_MPC, parallel_threads=1),
-                                       GENEROUS_S),
+    'casadi, stages mapped, 2 threads': ('casadi-mapped', NEURAL_MPC, GENEROUS_S),
+    'casadi, stages mapped, 1 thread': ('casadi-mapped', replace(NEURAL_MPC, parallel_threads=1),
+                                        GENEROUS_S),
     'l4casadi back-end, RTI': ('l4casadi', NEURAL_MPC, GENEROUS_S),
 }
-"""The l4casadi back-end evaluates the N stages in one batched libtorch call (its own
-threads), so `parallel_threads` does not apply to it; the casadi back-end on one thread is
-its like-for-like comparison."""
+"""Both back-ends evaluate the N stages' windows as one batched network by default
+(`NeuralPrediction.batched_network`); 'casadi-mapped' is the casadi back-end with its
+one-window network mapped over the stages on `parallel_threads` threads, as before
+2026-12-18."""
 SOLVERS = {
     'casadi, RTI, HiGHS at its own 1e-7 tolerance': ('casadi', replace(
         NEURAL_MPC, qp_feasibility_tolerance=1e-7), GENEROUS_S),
@@ -60,26 +64,36 @@ def main() -> None:
     parser.add_argument('--arch', choices=('gru', 'lstm'), default='gru')
     parser.add_argument('--horizon', type=int, default=24)
     parser.add_argument('--solvers', action='store_true', help='also the solver variants')
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='run the variants R times in turn; times are the median over all '
+                        "R runs' steps (the machine's speed drifts within minutes)")
     args = parser.parse_args()
     weather = make_weather('synthetic', days=args.days)
     predictor = load_default(args.arch)
     variants = {**BACKENDS, **(SOLVERS if args.solvers else {})}
     print(f'{args.arch.upper()}{args.horizon} on {args.days:g} synthetic days '
-          f'({len(weather)} steps)')
+          f'({len(weather)} steps), {args.repeat} run(s) of each variant in turn')
+    times: dict[str, list[np.ndarray]] = {label: [] for label in variants}
+    last: dict[str, tuple[Any, float]] = {}
+    for _ in range(args.repeat):
+        for label, (backend, config, budget_s) in variants.items():
+            prediction = NeuralPrediction(   # l4casadi: a cached build
+                predictor, backend=backend.removesuffix('-mapped'),
+                batched=not backend.endswith('-mapped'))
+            mpc = EconomicMPC(prediction, replace(config, horizon=args.horizon,
+                                                  max_wall_time_s=budget_s))
+            t0 = time.perf_counter()
+            trajectory = run_closed_loop(mpc, weather, forecast_steps=args.horizon)
+            times[label].append(trajectory.solve_time_s[:-1])
+            last[label] = (score(trajectory), time.perf_counter() - t0)
     print(f'{"variant":38s} {"median ms":>9s} {"p90 ms":>7s} {"ratio":>6s} {"fallb %":>7s} '
           f'{"EPI":>6s} {"hum %":>6s} {"temp %":>6s} {"DM g/m2":>7s}')
     reference = None
-    for label, (backend, config, budget_s) in variants.items():
-        prediction = NeuralPrediction(predictor, backend=backend)   # l4casadi: cached build
-        mpc = EconomicMPC(prediction, replace(config, horizon=args.horizon,
-                                              max_wall_time_s=budget_s))
-        t0 = time.perf_counter()
-        trajectory = run_closed_loop(mpc, weather, forecast_steps=args.horizon)
-        wall = time.perf_counter() - t0
-        s = score(trajectory)
-        median = 1000 * float(np.median(trajectory.solve_time_s[:-1]))
-        p90 = 1000 * float(np.percentile(trajectory.solve_time_s[:-1], 90))
+    for label, runs in times.items():
+        steps = 1000 * np.concatenate(runs)
+        median, p90 = float(np.median(steps)), float(np.percentile(steps, 90))
         reference = reference or median
+        s, wall = last[label]
         print(f'{label:38s} {median:9.1f} {p90:7.1f} {median / reference:6.2f} '
               f'{s.fallback_pct:7.1f} {s.epi_hfl_m2:6.3f} {s.hum_violation_pct:6.2f} '
               f'{s.temp_violation_pct:6.2f} {s.dry_matter_g_m2:7.2f}   ({wall:.0f} s)',

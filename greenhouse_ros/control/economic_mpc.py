@@ -150,7 +150,9 @@ class MPCConfig:
     """Gauss-Newton: weight added to the Hessian's diagonal for inputs and lifted states (a
     Levenberg-Marquardt damping of the step; the optimum does not change)."""
     parallel_threads: int = 1
-    """Threads that evaluate the horizon's stages of a lifted network model at once."""
+    """Threads that evaluate the horizon's stages of a lifted network model at once: the
+    model's one-window network mapped over the stages, or its `batched_network` split into
+    that many batches (the shipped networks' casadi back-end)."""
     rti_method: str = 'sqpmethod'
     """Real-time iteration: 'sqpmethod' (CasADi's) or 'direct' (`control/rti.py`: the same
     Gauss-Newton step and line search without sqpmethod's second Jacobian per iteration)."""
@@ -339,10 +341,11 @@ class EconomicMPC:
 
     def _stage_networks(self, model: WindowModel) -> ca.Function:
         """The N stages' networks as one Function, windows (11, L N) -> outputs (4, N): the
-        model's own batched build where it has one (`batched_network`, l4casadi's), else its
-        `network` mapped over the stages."""
+        model's batched network where it has one (`batched_network(N, threads)`: the shipped
+        networks, either back-end), else its one-window `network` mapped over the stages."""
         batched = getattr(model, 'batched_network', None)
-        function = batched(self.config.horizon) if callable(batched) else None
+        function = (batched(self.config.horizon, self.config.parallel_threads)
+                    if callable(batched) else None)
         return function if function is not None else self._map(model.network)
 
     def _windows(self, z0: ca.MX, u: ca.MX, y: ca.MX, d: ca.MX) -> ca.MX:

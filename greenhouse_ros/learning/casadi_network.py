@@ -21,25 +21,37 @@ from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.networks import Architecture
 
 
-def network_function(predictor: Predictor, *, physical: bool = True) -> ca.Function:
+def network_function(predictor: Predictor, *, physical: bool = True,
+                     batch: int = 0) -> ca.Function:
     """CasADi Function 'network': window (n_features, window) -> y(t+1) (n_outputs,).
 
     Columns of the window are time steps, oldest first (the transpose of PyTorch's
     (window, features) layout). With `physical` the window and the output are in physical
     units and the checkpoint's min-max scalings are part of the graph; otherwise both are in
     the scaled units the network was trained on.
+
+    batch = N: 'network_batch', N windows side by side (n_features, window N) -> (n_outputs,
+    N), window j in columns j L .. j L + L - 1 (what the MPC's stages hold). The graph is the
+    same with every state a matrix of N columns, so each operation serves the N windows at
+    once: a tenth of the VM's instructions per window and one reverse sweep per output row
+    for the whole horizon's Jacobian, where the network mapped over N stages runs its graph N
+    times.
     """
     a = predictor.architecture
-    window = ca.MX.sym('window', a.n_features, a.window)
-    x = window
+    n = max(batch, 1)
+    windows = ca.MX.sym('windows' if batch else 'window', a.n_features, a.window * n)
+    x = windows
     if physical:
         low, span = _affine(predictor.feature_scaler.low, predictor.feature_scaler.high)
-        x = (window - ca.repmat(low, 1, a.window)) / ca.repmat(span, 1, a.window)
-    out = _forward(x, _weights(predictor.model.state_dict()), a)
+        x = (windows - ca.repmat(low, 1, a.window * n)) / ca.repmat(span, 1, a.window * n)
+    steps = [x[:, list(range(t, a.window * n, a.window))] for t in range(a.window)]
+    out = _forward(steps, _weights(predictor.model.state_dict()), a)
     if physical:
         low, span = _affine(predictor.target_scaler.low, predictor.target_scaler.high)
-        out = out * span + low
-    return ca.Function('network', [window], [out], ['window'], ['y_next'])
+        out = out * ca.repmat(span, 1, n) + ca.repmat(low, 1, n)
+    if batch:
+        return ca.Function('network_batch', [windows], [out], ['windows'], ['y_next'])
+    return ca.Function('network', [windows], [out], ['window'], ['y_next'])
 
 
 def _affine(low: NDArray[np.float64], high: NDArray[np.float64]) -> tuple[ca.DM, ca.DM]:
@@ -51,10 +63,11 @@ def _weights(state: dict[str, torch.Tensor]) -> dict[str, ca.DM]:
             for key, value in state.items()}
 
 
-def _forward(x: ca.MX, w: dict[str, ca.DM], a: Architecture) -> ca.MX:
-    """Scaled window (features, L) -> scaled y(t+1)."""
+def _forward(steps: list[ca.MX], w: dict[str, ca.DM], a: Architecture) -> ca.MX:
+    """Scaled inputs of each time step, (features, B) for B windows, oldest first -> scaled
+    y(t+1) (outputs, B)."""
     cell = _gru_step if a.arch == 'gru' else _lstm_step
-    sequence = x
+    sequence = steps
     for layer in range(a.layers):
         last = layer == a.layers - 1
         forward = _run(cell, sequence, w, a.arch, layer, '', a.hidden, last_only=last)
@@ -62,53 +75,59 @@ def _forward(x: ca.MX, w: dict[str, ca.DM], a: Architecture) -> ca.MX:
             sequence = forward
             continue
         # The backward state at the last step has seen that step alone.
-        backward = _run(cell, sequence[:, -1] if last else sequence, w, a.arch, layer,
+        backward = _run(cell, sequence[-1:] if last else sequence, w, a.arch, layer,
                         '_reverse', a.hidden, last_only=last, reverse=True)
-        sequence = ca.vertcat(forward, backward)
-    features = sequence[:, -1]
-    head = ca.fmax(w['fc1.weight'] @ features + w['fc1.bias'], 0)
-    out = w['fc2.weight'] @ head + w['fc2.bias']
+        sequence = [ca.vertcat(f, b) for f, b in zip(forward, backward)]
+    features = sequence[-1]
+    batch = features.shape[1]
+    head = ca.fmax(w['fc1.weight'] @ features + ca.repmat(w['fc1.bias'], 1, batch), 0)
+    out = w['fc2.weight'] @ head + ca.repmat(w['fc2.bias'], 1, batch)
     if a.residual:   # the network predicts the change of y from the window's last row
         if a.change_scale is not None:
-            out = out * ca.DM(a.change_scale)
-        out = out + ca.vertcat(*[x[column, -1] for column in a.y_columns])
+            out = out * ca.repmat(ca.DM(a.change_scale), 1, batch)
+        out = out + ca.vertcat(*[steps[-1][column, :] for column in a.y_columns])
     return out
 
 
-def _run(cell, inputs: ca.MX, w: dict[str, ca.DM], arch: str, layer: int, suffix: str,
-         hidden: int, *, last_only: bool, reverse: bool = False) -> ca.MX:
-    """One direction of one layer over the columns of `inputs` (from the end if `reverse`):
-    the states at every column, in column order, or only the final state."""
+def _run(cell, inputs: list[ca.MX], w: dict[str, ca.DM], arch: str, layer: int, suffix: str,
+         hidden: int, *, last_only: bool, reverse: bool = False) -> list[ca.MX]:
+    """One direction of one layer over the time steps `inputs` (each (features, B); from the
+    end if `reverse`): the states (hidden, B) at every step, in step order, or only the final
+    state (a list of one)."""
     key = f'{arch}.{{}}_l{layer}{suffix}'
+    batch = inputs[0].shape[1]
     # Input projections of every step at once: one matrix product instead of L.
-    bias_ih = ca.repmat(w[key.format('bias_ih')], 1, inputs.shape[1])
-    projected = w[key.format('weight_ih')] @ inputs + bias_ih
-    weight_hh, bias_hh = w[key.format('weight_hh')], w[key.format('bias_hh')]
-    h = c = ca.MX.zeros(hidden)
-    steps = range(inputs.shape[1])
+    stacked = ca.horzcat(*inputs)
+    bias_ih = ca.repmat(w[key.format('bias_ih')], 1, stacked.shape[1])
+    projected = w[key.format('weight_ih')] @ stacked + bias_ih
+    weight_hh = w[key.format('weight_hh')]
+    bias_hh = ca.repmat(w[key.format('bias_hh')], 1, batch)
+    h = c = ca.MX.zeros(hidden, batch)
+    steps = range(len(inputs))
     states: list[ca.MX] = []
     for step in reversed(steps) if reverse else steps:
-        h, c = cell(projected[:, step], h, c, weight_hh, bias_hh, hidden)
+        h, c = cell(projected[:, step * batch:(step + 1) * batch], h, c, weight_hh, bias_hh,
+                    hidden)
         states.append(h)
     if last_only:
-        return h
-    return ca.horzcat(*(states[::-1] if reverse else states))
+        return [h]
+    return states[::-1] if reverse else states
 
 
-def _gru_step(gi: ca.MX, h: ca.MX, c: ca.MX, weight_hh: ca.DM, bias_hh: ca.DM,
+def _gru_step(gi: ca.MX, h: ca.MX, c: ca.MX, weight_hh: ca.DM, bias_hh: ca.MX,
               n: int) -> tuple[ca.MX, ca.MX]:
     gh = weight_hh @ h + bias_hh
-    r = _sigmoid(gi[:n] + gh[:n])
-    z = _sigmoid(gi[n:2 * n] + gh[n:2 * n])
-    candidate = ca.tanh(gi[2 * n:] + r * gh[2 * n:])
+    r = _sigmoid(gi[:n, :] + gh[:n, :])
+    z = _sigmoid(gi[n:2 * n, :] + gh[n:2 * n, :])
+    candidate = ca.tanh(gi[2 * n:, :] + r * gh[2 * n:, :])
     return (1 - z) * candidate + z * h, c
 
 
-def _lstm_step(gi: ca.MX, h: ca.MX, c: ca.MX, weight_hh: ca.DM, bias_hh: ca.DM,
+def _lstm_step(gi: ca.MX, h: ca.MX, c: ca.MX, weight_hh: ca.DM, bias_hh: ca.MX,
                n: int) -> tuple[ca.MX, ca.MX]:
     g = gi + weight_hh @ h + bias_hh
-    i, f = _sigmoid(g[:n]), _sigmoid(g[n:2 * n])
-    candidate, o = ca.tanh(g[2 * n:3 * n]), _sigmoid(g[3 * n:])
+    i, f = _sigmoid(g[:n, :]), _sigmoid(g[n:2 * n, :])
+    candidate, o = ca.tanh(g[2 * n:3 * n, :]), _sigmoid(g[3 * n:, :])
     c = f * c + i * candidate
     return o * ca.tanh(c), c
 

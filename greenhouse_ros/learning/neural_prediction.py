@@ -35,13 +35,17 @@ RANGE_MARGIN = 0.05
 class NeuralPrediction:
     """A checkpoint's network behind the `PredictionModel` protocol."""
 
-    def __init__(self, predictor: Predictor, *, backend: str = 'casadi'):
+    def __init__(self, predictor: Predictor, *, backend: str = 'casadi', batched: bool = True):
+        """`batched`: the MPC evaluates its N stages' windows as one batched network (see
+        `batched_network`); False maps the one-window network over the stages, as before
+        (kept so that bench/bench_neural_mpc.py can set the two side by side)."""
         require(backend in BACKENDS, 'backend', backend, f'one of {", ".join(BACKENDS)}')
         require(tuple(predictor.features) == FEATURES, 'features', predictor.features,
                 f'the order {FEATURES}')
         a = predictor.architecture
         self.predictor = predictor
         self.backend = backend
+        self.batched = batched
         self.name = a.arch
         self.window = a.window
         self.history_length = a.window
@@ -57,7 +61,7 @@ class NeuralPrediction:
             from greenhouse_ros.learning.l4casadi_network import l4casadi_function
             self.network = l4casadi_function(predictor)
         self._transition = self._build_transition()
-        self._batched: dict[int, ca.Function] = {}
+        self._batched: dict[tuple[int, int], ca.Function] = {}
 
     # ---- PredictionModel ----
     def initial_condition(self, history: History) -> NDArray[np.float64]:
@@ -68,17 +72,34 @@ class NeuralPrediction:
     def transition(self) -> ca.Function:
         return self._transition
 
-    def batched_network(self, horizon: int) -> ca.Function | None:
-        """The network on `horizon` windows side by side in one call, (11, L N) -> (4, N),
-        where the back-end has one: l4casadi's batched build (one libtorch call and one
-        block-diagonal Jacobian for the N stages instead of N calls; built once per N and
-        cached). None for 'casadi', whose `network` the MPC maps over the stages."""
-        if self.backend == 'casadi':
+    def batched_network(self, horizon: int, threads: int = 1) -> ca.Function | None:
+        """The network on `horizon` windows side by side in one evaluation, (11, L N) ->
+        (4, N), made once per (N, threads); None when made with batched=False (the MPC then
+        maps `network` over the stages).
+
+        'casadi': the same graph with N columns in every state, so each operation serves the
+        N windows; with `threads` > 1 dividing N, N / threads windows per batch and the
+        batches on that many threads. The constraint Jacobian of the 24 stages, side by side
+        on two quiet cores: GRU 11.8 ms in two batches of 12 on two threads against 15.7 ms
+        for the one-window network mapped on two (18.7 one batch, 28.0 mapped on one
+        thread), LSTM 19.0 against 26.8; equal to the last bit. 'l4casadi': a batched build,
+        one libtorch call and one block-diagonal Jacobian for the N windows (`threads` does
+        not apply: libtorch runs on one thread, l4casadi_network).
+        """
+        if not self.batched:
             return None
-        if horizon not in self._batched:
-            from greenhouse_ros.learning.l4casadi_network import l4casadi_function
-            self._batched[horizon] = l4casadi_function(self.predictor, batch=horizon)
-        return self._batched[horizon]
+        chunks = threads if self.backend == 'casadi' and horizon % threads == 0 else 1
+        key = (horizon, chunks)
+        if key not in self._batched:
+            if self.backend == 'casadi':
+                function = network_function(self.predictor, batch=horizon // chunks)
+                if chunks > 1:
+                    function = function.map(chunks, 'thread', chunks)
+            else:
+                from greenhouse_ros.learning.l4casadi_network import l4casadi_function
+                function = l4casadi_function(self.predictor, batch=horizon)
+            self._batched[key] = function
+        return self._batched[key]
 
     # ---- windows ----
     def window_columns(self, history: History) -> NDArray[np.float64]:

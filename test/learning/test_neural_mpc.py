@@ -75,31 +75,56 @@ def test_the_batched_jacobian_sparsity_is_l4casadis_own():
     assert np.array_equal(pattern, batch_of_row[:, None] == batch_of_column[None, :])
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize('arch', ['gru', 'lstm'])
-def test_the_batched_l4casadi_network_equals_the_mapped_one(arch):
-    # The MPC's N stages in one libtorch call give what N calls of the one-window network
-    # give, values and Jacobian (both float32 inside).
-    pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
-    prediction = NeuralPrediction(load_default(arch), backend='l4casadi')
-    batched = prediction.batched_network(SHORT)
-    assert batched is prediction.batched_network(SHORT)   # built once per horizon
-    mapped = prediction.network.map(SHORT)
+def _batched_against_mapped(prediction, threads=1):
+    """(outputs, Jacobian) of the batched network and of the one-window network mapped over
+    SHORT stages, on random windows inside the training range; checks that the batched one
+    is made once per horizon and that stage j's outputs depend on window j alone."""
+    batched = prediction.batched_network(SHORT, threads)
+    assert batched is prediction.batched_network(SHORT, threads)   # made once
     low, high = prediction.feature_low, prediction.feature_high
     windows = low[:, None] + (high - low)[:, None] * np.random.default_rng(3).uniform(
         0.1, 0.9, (11, prediction.window * SHORT))
     w = ca.MX.sym('w', *windows.shape)
-    results = [ca.Function('f', [w], [f(w), ca.jacobian(ca.vec(f(w)), ca.vec(w))])(windows)
-               for f in (batched, mapped)]
-    y_batched, y_mapped = (np.array(r[0]) for r in results)
-    assert y_batched.shape == (4, SHORT)
-    assert np.allclose(y_batched, y_mapped, rtol=1e-5, atol=1e-6 * prediction.y_scale.max())
-    j_batched, j_mapped = (np.array(r[1]) for r in results)
-    assert np.abs(j_batched - j_mapped).max() < 1e-5 * np.abs(j_mapped).max()
-    # Stage j's outputs depend on window j alone.
+    results = [[np.array(r) for r in ca.Function(
+        'f', [w], [f(w), ca.jacobian(ca.vec(f(w)), ca.vec(w))])(windows)]
+        for f in (batched, prediction.network.map(SHORT))]
+    assert results[0][0].shape == (4, SHORT)
     stage_of_row = np.arange(4 * SHORT) // 4
     stage_of_column = np.arange(windows.size) // (11 * prediction.window)
-    assert not np.any(j_batched[stage_of_row[:, None] != stage_of_column[None, :]])
+    assert not np.any(results[0][1][stage_of_row[:, None] != stage_of_column[None, :]])
+    return results
+
+
+@pytest.mark.parametrize('arch', ['gru', 'lstm'])
+def test_the_batched_casadi_network_equals_the_mapped_one(arch):
+    # The MPC's N stages as one graph with N columns per state give what N evaluations of
+    # the one-window network give, to rounding, values and Jacobian.
+    for threads in (1, 2, 4):   # one batch; two or (SHORT not divisible) one
+        (y_batched, j_batched), (y_mapped, j_mapped) = _batched_against_mapped(
+            NeuralPrediction(load_default(arch)), threads)
+        assert np.allclose(y_batched, y_mapped, rtol=1e-12, atol=0)
+        assert np.abs(j_batched - j_mapped).max() <= 1e-12 * np.abs(j_mapped).max()
+    # batched=False: the MPC maps the one-window network, as before.
+    assert NeuralPrediction(load_default(arch), batched=False).batched_network(SHORT) is None
+
+
+def test_the_mpc_moves_alike_with_the_batched_and_the_mapped_network(recorded, weather):
+    config = replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0)
+    moves = [fixed_problem_first_move(NeuralPrediction(load_default('gru'), batched=batched),
+                                      recorded, weather, config) for batched in (True, False)]
+    assert np.max(np.abs(moves[0] - moves[1]) / InputLimits().upper) < 1e-9
+    assert 0 < np.max(moves[0] / InputLimits().upper) < 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('arch', ['gru', 'lstm'])
+def test_the_batched_l4casadi_network_equals_the_mapped_one(arch):
+    # The same through L4CasADi: one libtorch call for the N stages (float32 inside).
+    pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
+    prediction = NeuralPrediction(load_default(arch), backend='l4casadi')
+    (y_batched, j_batched), (y_mapped, j_mapped) = _batched_against_mapped(prediction)
+    assert np.allclose(y_batched, y_mapped, rtol=1e-5, atol=1e-6 * prediction.y_scale.max())
+    assert np.abs(j_batched - j_mapped).max() < 1e-5 * np.abs(j_mapped).max()
 
 
 @pytest.mark.parametrize('name', ['gru', 'lstm'])
