@@ -82,7 +82,7 @@ class NeuralPrediction:
         batches on that many threads. The constraint Jacobian of the 24 stages, side by side
         on two quiet cores: GRU 11.8 ms in two batches of 12 on two threads against 15.7 ms
         for the one-window network mapped on two (18.7 one batch, 28.0 mapped on one
-        thread), LSTM 19.0 against 26.8; equal to the last bit. 'l4casadi': a batched build,
+        thread), LSTM 19.0 against 26.8; equal to rounding. 'l4casadi': a batched build,
         one libtorch call and one block-diagonal Jacobian for the N windows (`threads` does
         not apply: libtorch runs on one thread, l4casadi_network).
         """
