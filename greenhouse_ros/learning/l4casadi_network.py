@@ -211,10 +211,10 @@ def l4casadi_function(predictor: Predictor, *, batch: int = 0) -> ca.Function:
     set_optimize = getattr(torch._C, '_set_graph_executor_optimize', None)
     if set_optimize is not None:
         set_optimize(False)
-    # One libtorch thread for the process: a call is small (N windows of 16 units), and its
-    # OpenMP threads spin while they wait, so with the cores shared (another process, the
+    # One libtorch thread for the process: a call is small (N windows, 16 hidden units), and
+    # its OpenMP threads spin while they wait, so with the cores shared (another process, the
     # graph's other nodes) a GRU24 step took 2.7 to 35 times as long on two threads as on one
-    # (bench/bench_neural_mpc.py beside a CPU load), where alone the two are alike.
+    # (bench/bench_neural_mpc.py beside a CPU load); alone, one thread costs up to a third.
     torch.set_num_threads(1)
     if not batch:
         return ca.Function('network', [traced], [ca.vec(external(traced))], ['window'],
