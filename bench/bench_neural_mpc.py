@@ -5,7 +5,9 @@ Usage: python bench/bench_neural_mpc.py [--days 1] [--arch gru] [--horizon 24] [
 Runs the closed loop on the embedded synthetic default (from 2014-02-09) with the shipped
 network for each variant and prints the median / p90 solve time per step, the scores that the
 solver choice moves (EPI, violations, dry matter), and each variant's time ratio to the
-default (casadi back-end, real-time iteration). Without --solvers: the two back-ends only.
+default (casadi back-end, real-time iteration). Without --solvers: the back-end variants
+only. With --repeat R the variants run R times in turn and the times pool every run's steps;
+the scores are the last run's (a run is deterministic).
 The variants run bare, without the van Henten MPC behind them: a failed or late solve applies
 the variant's own previous plan (or holds the input), and the fallback column counts them.
 """
