@@ -198,3 +198,16 @@ def test_model_gates_bench_marks_the_gate_a_model_fails_and_exits_1():
     assert len(body) == 8 and not any('✗' in row[0] for row in body.values())
     assert '✗' in body['measured CO2: dry weight (< 1.00)'][1]
     assert float(body['measured CO2: dry weight (< 1.00)'][1].rstrip(' ✗')) >= 1.0
+
+
+def test_stage_networks_bench_times_every_composition_and_finds_them_equal():
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_stage_networks.py'), '--arch',
+                             'gru', '--horizon', '4', '--repeat', '2'],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    rows = [line for line in result.stdout.splitlines() if line.startswith('| casadi')]
+    assert len(rows) == 4, result.stdout
+    assert any('(default)' in row and '| 1.00 |' in row for row in rows), rows
+    for row in rows:   # every composition gives the mapped network's values and Jacobian
+        values, jacobian = (float(v) for v in row.rstrip(' |').rsplit('|', 1)[1].split(','))
+        assert values <= 1e-12 and jacobian <= 1e-12, row

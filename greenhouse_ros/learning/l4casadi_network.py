@@ -204,10 +204,11 @@ def l4casadi_function(predictor: Predictor, *, batch: int = 0) -> ca.Function:
             partial.rename(folder)
     external = ca.external(name, str(library))
     # TorchScript's graph executor profiles a traced graph on its first calls and then
-    # optimises it: for these unrolled Jacobian graphs that takes about a second per call on
-    # the first two calls and leaves calls slower after (GRU, 24 windows: 40 against 26 ms), so
-    # a cold start missed the MPC's 2 s budget and fell back. The switch is libtorch's and
-    # per thread: this one, which builds the MPC and, in `simulate` and the nodes, calls it.
+    # optimises it: for these unrolled Jacobian graphs that takes about a second on each of
+    # the first two calls (bench/bench_stage_networks.py --l4casadi [--jit-optimize]; the
+    # later calls are alike), so a cold start missed the MPC's 2 s budget and fell back. The
+    # switch is libtorch's and per thread: this one, which builds the MPC and, in `simulate`
+    # and the nodes, calls it.
     set_optimize = getattr(torch._C, '_set_graph_executor_optimize', None)
     if set_optimize is not None:
         set_optimize(False)

@@ -79,10 +79,9 @@ class NeuralPrediction:
 
         'casadi': the same graph with N columns in every state, so each operation serves the
         N windows; with `threads` > 1 dividing N, N / threads windows per batch and the
-        batches on that many threads. The constraint Jacobian of the 24 stages, side by side
-        on two quiet cores: GRU 11.8 ms in two batches of 12 on two threads against 15.7 ms
-        for the one-window network mapped on two (18.7 one batch, 28.0 mapped on one
-        thread), LSTM 19.0 against 26.8; equal to rounding. 'l4casadi': a batched build,
+        batches on that many threads: outputs and Jacobian of the 24 stages in 0.65-0.74
+        (GRU) and 0.55-0.64 (LSTM) of the one-window network's time mapped on two threads,
+        equal to rounding (bench/bench_stage_networks.py). 'l4casadi': a batched build,
         one libtorch call and one block-diagonal Jacobian for the N windows (`threads` does
         not apply: libtorch runs on one thread, l4casadi_network).
         """
