@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>greenhouse_ros</name>
-  <version>0.2.0</version>
+  <version>0.3.0</version>
   <description>
     Simulated lettuce greenhouse (van Henten 1994) under economic and neural model-predictive
     control: weather replayer, plant simulator, MPC and metrics nodes on a 900 s simulated clock,

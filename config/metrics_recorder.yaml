@@ -14,3 +14,6 @@ metrics_recorder:
     start: ''
     # MCAP chunk size [KiB]; a cut-off file loses at most one
     chunk_size_kib: 256
+    # identity of the run this node belongs to: it sends it in every message and takes only
+    # messages that carry the same ('' : a node on its own); greenhouse-ros run draws one per run
+    run_id: ''

@@ -14,3 +14,6 @@ nmpc_controller:
     backend: 'casadi'
     # gru/lstm checkpoint path without suffix; empty: the shipped model
     checkpoint: ''
+    # identity of the run this node belongs to: it sends it in every message and takes only
+    # messages that carry the same ('' : a node on its own); greenhouse-ros run draws one per run
+    run_id: ''

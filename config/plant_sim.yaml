@@ -4,3 +4,6 @@ plant_sim:
   ros__parameters:
     # x(0): dry weight [kg m-2], CO2 [kg m-3], temperature [°C], humidity [kg m-3]
     initial_state: [0.0035, 0.001, 15.0, 0.008]
+    # identity of the run this node belongs to: it sends it in every message and takes only
+    # messages that carry the same ('' : a node on its own); greenhouse-ros run draws one per run
+    run_id: ''

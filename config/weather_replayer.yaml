@@ -20,3 +20,6 @@ weather_replayer:
     startup_timeout_s: 60.0
     # wait for plant, controller and recorder before step 0
     wait_for_graph: true
+    # identity of the run this node belongs to: it sends it in every message and takes only
+    # messages that carry the same ('' : a node on its own); greenhouse-ros run draws one per run
+    run_id: ''

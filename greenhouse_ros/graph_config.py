@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, fields
 from datetime import datetime
 from typing import Any
 
+from greenhouse_ros.bag.contract import RUN_ID_PATTERN
 from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.plant.plant import X0
@@ -40,6 +41,15 @@ def _check_ranges(config: Any) -> None:
             value = getattr(config, f.name)
             require(bounds[0] <= value <= bounds[1], f.name, value,
                     f'must be in [{bounds[0]}, {bounds[1]}]')
+    run_id = getattr(config, 'run_id', '')
+    require(not run_id or bool(RUN_ID_PATTERN.fullmatch(run_id)), 'run_id', run_id,
+            "'' or 1-64 letters, digits, _ or -")
+
+
+def _run_id() -> Any:
+    return _param('', 'identity of the run this node belongs to: it sends it in every message '
+                      "and takes only messages that carry the same ('' : a node on its own, "
+                      'whose peers name no run either); `greenhouse-ros run` draws one per run')
 
 
 @dataclass(frozen=True)
@@ -60,6 +70,7 @@ class WeatherReplayerConfig:
     startup_timeout_s: float = _param(
         60.0, 'wait at most this long for the other nodes before step 0 [s]', (0.0, 3600.0))
     wait_for_graph: bool = _param(True, 'wait for plant, controller and recorder before step 0')
+    run_id: str = _run_id()
 
     def __post_init__(self) -> None:
         _check_ranges(self)
@@ -73,8 +84,10 @@ class PlantSimConfig:
     initial_state: list[float] = _param(
         [float(v) for v in X0],
         'x(0): dry weight [kg m-2], CO2 [kg m-3], temperature [°C], humidity [kg m-3]')
+    run_id: str = _run_id()
 
     def __post_init__(self) -> None:
+        _check_ranges(self)
         require(len(self.initial_state) == 4, 'initial_state', self.initial_state,
                 'four values')
 
@@ -92,6 +105,7 @@ class NMPCControllerConfig:
                                     "'l4casadi' (the PyTorch module via L4CasADi)")
     checkpoint: str = _param('', 'gru/lstm checkpoint path without suffix; empty: the shipped '
                                  'model')
+    run_id: str = _run_id()
 
     def __post_init__(self) -> None:
         _check_ranges(self)
@@ -119,6 +133,7 @@ class MetricsRecorderConfig:
     start: str = _param('', 'season start YYYY-MM-DD stored in the bag metadata')
     chunk_size_kib: int = _param(256, 'MCAP chunk size [KiB]; a cut-off file loses at most one',
                                  (1, 65536))
+    run_id: str = _run_id()
 
     def __post_init__(self) -> None:
         _check_ranges(self)

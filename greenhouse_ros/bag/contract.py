@@ -4,18 +4,25 @@ Every topic between the nodes is a std_msgs/msg/Float64MultiArray holding a row-
 
     layout.dim[0] = (label 'sample' or 'step_ahead', size R, stride R * (F + 1))
     layout.dim[1] = (label 'step,<field 1>,...,<field F>', size F + 1, stride F + 1)
+    layout.dim[2] = (label 'run:<run id>', size 1, stride 1)     only in a run's graph
     layout.data_offset = 0
     data = R rows of [step, field 1, ..., field F]
 
 so each row carries the simulated step it belongs to (step k is time k * 900 s) and the layout
-names every field. Vector topics have one row; the forecast has one row per step ahead, row i
-carrying step k + i. `/clock` is rosgraph_msgs/msg/Clock. A bag can be scored from this alone.
+names every field. The third dimension (a trivial axis of size 1: the data and the first two
+dimensions read the same with or without it) names the run whose node sent the message, so
+that two graphs on one ROS domain, a replayed bag or a stray node do not steer each other
+(`require_run`). It is an identity, not a proof: anyone who hears the traffic can copy it
+(README, "DDS security"). Vector topics have one row; the forecast has one row per step
+ahead, row i carrying step k + i. `/clock` is rosgraph_msgs/msg/Clock. A bag can be scored
+from this alone.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import re
 from typing import Callable, Sequence
 
 import numpy as np
@@ -102,24 +109,48 @@ TOPICS = (WEATHER, FORECAST, MEASUREMENT, STATE, CONTROL, APPLIED_CONTROL, CONTR
 BY_NAME = {t.name: t for t in TOPICS}
 
 
+RUN_LABEL_PREFIX = 'run:'
+RUN_ID_PATTERN = re.compile(r'[0-9A-Za-z_-]{1,64}')
+"""A run identity: 1-64 letters, digits, '_' or '-' (`greenhouse-ros run` draws 16 hex digits)."""
+
+
+RUN_ID_KEY = 'run_id'
+"""Key of the run identity among a /diagnostics status' values (a node of a run adds it)."""
+
+
+def check_run_id(run_id: str, field: str = 'run_id') -> str:
+    """`run_id` itself if it is '' (no run) or a valid identity, else ContractError."""
+    if run_id and not RUN_ID_PATTERN.fullmatch(run_id):
+        raise ContractError(f'{field}={run_id!r}: expected 1-64 letters, digits, _ or -')
+    return run_id
+
+
 @dataclass(frozen=True)
 class Sample:
     """A decoded message: its step and its values, (F,) for vectors or (R, F) for tables."""
 
     step: int
     values: NDArray[np.float64]
+    run_id: str = ''
+    """The run whose node sent it ('' if the message names none)."""
+
+
+class ForeignMessageError(ContractError):
+    """A message of the contract sent by a node of another run (or of none)."""
 
 
 Dimension = tuple[str, int, int]
 """(label, size, stride) of a MultiArrayDimension."""
 
 
-def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64]
-           ) -> tuple[list[Dimension], list[float]]:
-    """Layout dimensions and data of a message of `topic` for step k.
+def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64],
+           run_id: str = '') -> tuple[list[Dimension], list[float]]:
+    """Layout dimensions and data of a message of `topic` for step k, sent by a node of run
+    `run_id` ('' : of no run, two dimensions only).
 
     Raises:
-        ContractError: wrong number of values, or a non-finite value (named by field).
+        ContractError: wrong number of values, a non-finite value (named by field), or a
+            malformed run identity.
     """
     table = np.atleast_2d(np.asarray(values, dtype=float))
     width = len(topic.fields)
@@ -131,6 +162,8 @@ def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64
     steps = step + np.arange(rows, dtype=float)[:, None]
     data = np.hstack([steps, table]).ravel().tolist()
     dims = [(topic.rows_label, rows, rows * (width + 1)), (topic.labels, width + 1, width + 1)]
+    if check_run_id(run_id):
+        dims.append((RUN_LABEL_PREFIX + run_id, 1, 1))
     return dims, data
 
 
@@ -142,9 +175,11 @@ def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
         ContractError: naming the topic, the field and the value that break the contract.
     """
     width = len(topic.fields) + 1
-    if len(dims) != 2:
-        raise ContractError(f'{topic.name}: layout has {len(dims)} dimensions, expected 2')
-    (rows_label, rows, rows_stride), (labels, size, stride) = dims
+    if len(dims) not in (2, 3):
+        raise ContractError(f'{topic.name}: layout has {len(dims)} dimensions, expected 2, '
+                            'or 3 with the run identity')
+    run_id = _run_of(topic, dims[2]) if len(dims) == 3 else ''
+    (rows_label, rows, rows_stride), (labels, size, stride) = dims[:2]
     if labels != topic.labels:
         raise ContractError(f'{topic.name}: field labels {labels!r}, expected {topic.labels!r}')
     if rows_label != topic.rows_label or size != width or stride != width \
@@ -166,7 +201,26 @@ def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
                             f'consecutive from {int(step)}')
     values = table[:, 1:]
     _check_values(topic, int(step), values)
-    return Sample(int(step), values[0] if topic.rows_label == 'sample' else values)
+    return Sample(int(step), values[0] if topic.rows_label == 'sample' else values, run_id)
+
+
+def _run_of(topic: Topic, dim: Dimension) -> str:
+    label, size, stride = dim
+    run_id = label[len(RUN_LABEL_PREFIX):] if label.startswith(RUN_LABEL_PREFIX) else ''
+    if not RUN_ID_PATTERN.fullmatch(run_id) or size != 1 or stride != 1:
+        raise ContractError(f'{topic.name}: third dimension ({label[:80]!r}, {size}, {stride}) '
+                            f"is not a run identity ('{RUN_LABEL_PREFIX}<id>', 1, 1)")
+    return run_id
+
+
+def require_run(topic: Topic, sample: Sample, run_id: str) -> Sample:
+    """`sample` if a node of run `run_id` sent it ('' : of no run, as a node started on its own
+    names none), else ForeignMessageError naming both runs."""
+    if sample.run_id != run_id:
+        raise ForeignMessageError(
+            f'{topic.name}: step {sample.step}: from run {sample.run_id or "(none)"}, not '
+            f'this run ({run_id or "none"}): a node of another graph on the domain')
+    return sample
 
 
 def _check_values(topic: Topic, step: int, table: NDArray[np.float64], *,

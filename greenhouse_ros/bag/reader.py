@@ -2,7 +2,9 @@
 
 Messages are decoded with the schema stored in the file (mcap_ros2), checked against the
 contract and assembled into the core's Trajectory; a message that breaks the contract is
-counted and skipped, as the live nodes drop it.
+counted and skipped, as the live nodes drop it. Messages are grouped by the run identity they
+carry (contract.require_run): the bag is scored on its run's (`choose_run`), the others are
+counted as foreign and skipped, as the run's own nodes ignored them.
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ class BagFormatError(GreenhouseError, ValueError):
 class BagConflictError(BagFormatError):
     """Two messages of one topic and step say different things (another sender on the
     domain, or a node that changed its mind): which one is the run is not the reader's call."""
+
+
+class BagRunError(BagConflictError):
+    """A bag holds messages of several runs and nothing says which one it is the record of."""
 
 
 ON_CONFLICT = ('refuse', 'first')
@@ -67,19 +73,10 @@ class TrajectoryAssembler:
             if len(self.first_conflicts) < 5:
                 self.first_conflicts.append((topic.name, sample.step))
 
-    def add_message(self, topic_name: str, dims: list[contract.Dimension], data: Any,
-                    data_offset: int = 0) -> Sample | None:
-        """Check one Float64MultiArray against the contract; None (counted) if it breaks it."""
-        topic = contract.BY_NAME.get(topic_name)
-        if topic is None:
-            return None
-        try:
-            sample = contract.decode(topic, dims, data, data_offset)
-        except ContractError:
-            self.rejected += 1
-            return None
-        self.add(topic, sample)
-        return sample
+    @property
+    def messages(self) -> int:
+        """Samples kept (the first of each topic and step)."""
+        return sum(len(per_step) for per_step in self.samples.values())
 
     def complete(self, m: int) -> bool:
         """Row m is complete: its measurement and weather, the control applied over [m-1, m)
@@ -144,7 +141,7 @@ class TrajectoryAssembler:
             status=[''] * rows, ok=ok, clamped=[''] * rows, controller=controller,
             scenario=scenario, start=start, step_s=step_s,
             meta={'rejected_messages': self.rejected, 'duplicate_messages': self.duplicates,
-                  'conflicting_messages': self.conflicts})
+                  'conflicting_messages': self.conflicts, 'foreign_messages': 0, 'run_id': ''})
 
 
 @dataclass
@@ -208,16 +205,45 @@ def bag_file(path: Path) -> Path:
     return path
 
 
+def choose_run(path: Path, metadata: dict[str, str], runs: dict[str, int],
+               run: str | None = None) -> str:
+    """The run a bag is the record of, among `runs` (identity: messages): `run` if given,
+    else the one its recorder wrote in the metadata (`run_id`), else the only one it holds.
+
+    Raises:
+        BagRunError: the given run is not in the bag, or a bag without a recorded run holds
+            messages of several.
+    """
+    def listing() -> str:
+        return ', '.join(f'{r or "(none)"}: {n}' for r, n in sorted(runs.items()))
+    if run is not None:
+        if run not in runs:
+            raise BagRunError(f'{path}: no messages of run {run or "(none)"!r} (runs and their '
+                              f'messages: {listing() or "none"})')
+        return run
+    if 'run_id' in metadata:
+        return metadata['run_id']
+    if len(runs) > 1:
+        raise BagRunError(f'{path}: messages of {len(runs)} runs ({listing()}) and no run '
+                          'recorded in its metadata: --run ID says which one to score')
+    return next(iter(runs), '')
+
+
 def read_bag(path: str | Path, *, allow_truncated: bool = False,
-             on_conflict: str = 'refuse') -> Bag:
+             on_conflict: str = 'refuse', run: str | None = None) -> Bag:
     """Read and assemble a bag of this contract: an MCAP file or a rosbag2 folder of one.
+
+    The trajectory is of one run (`choose_run`: `run`, else the recorder's, else the only
+    one); messages of other runs are counted in its meta as `foreign_messages`.
 
     Raises:
         FileNotFoundError: no such file.
         BagFormatError: not MCAP, not the ROS 2 profile of this contract, or cut short
             (unless allow_truncated, which keeps every complete record).
-        BagConflictError: two messages of one topic and step differ (unless on_conflict is
-            'first': the first counts, and the conflicts are counted in the trajectory's meta).
+        BagConflictError: two messages of one topic and step of the run differ (unless
+            on_conflict is 'first': the first counts, and the conflicts are counted in the
+            trajectory's meta).
+        BagRunError: no run to score can be chosen (choose_run).
     """
     if on_conflict not in ON_CONFLICT:
         raise ValueError(f'on_conflict={on_conflict!r}: expected one of {ON_CONFLICT}')
@@ -227,10 +253,11 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
     decoders: dict[int, Any] = {}
     metadata: dict[str, str] = {}
     counts: dict[str, int] = {}
-    assembler = TrajectoryAssembler()
+    assemblers: dict[str, TrajectoryAssembler] = {}   # by run identity
+    rejected = 0
     factory = DecoderFactory()
-    health: dict[str, NodeHealth] = {}
-    seen_statuses: set[tuple[str, int]] = set()
+    health: dict[str, dict[str, NodeHealth]] = {}      # by run identity, then node
+    seen_statuses: set[tuple[str, str, int]] = set()
     truncated = False
     for record in _records(path, allow_truncated):
         if record is _TRUNCATED:
@@ -266,16 +293,27 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
             try:
                 msg = decoder(record.data)
             except Exception:   # a broken CDR payload is a rejected message, not a crash
-                assembler.rejected += 1
+                rejected += 1
                 continue
             if expected == contract.DIAGNOSTIC_ARRAY:
-                assembler.rejected += _add_health(health, seen_statuses, msg, record.log_time)
+                rejected += _add_health(health, seen_statuses, msg, record.log_time)
                 continue
+            topic = contract.BY_NAME[channel.topic]
             dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
-            assembler.add_message(channel.topic, dims, msg.data, msg.layout.data_offset)
+            try:
+                sample = contract.decode(topic, dims, msg.data, msg.layout.data_offset)
+            except ContractError:
+                rejected += 1
+                continue
+            assemblers.setdefault(sample.run_id, TrajectoryAssembler()).add(topic, sample)
     if not any(t.name in counts for t in contract.TOPICS):
         raise BagFormatError(f'{path}: holds none of the greenhouse topics '
                              f'({", ".join(sorted(counts)) or "no messages"})')
+    run_id = choose_run(path, metadata, {r: a.messages for r, a in assemblers.items()}, run)
+    assembler = assemblers.get(run_id, TrajectoryAssembler())
+    assembler.rejected += rejected
+    foreign = sum(a.messages + a.duplicates + a.conflicts
+                  for r, a in assemblers.items() if r != run_id)
     if assembler.conflicts and on_conflict == 'refuse':
         shown = ', '.join(f'{topic} step {step}' for topic, step in assembler.first_conflicts)
         more = assembler.conflicts - len(assembler.first_conflicts)
@@ -290,18 +328,23 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
             start=datetime.fromisoformat(start) if start else None,
             step_s=float(metadata.get('step_s', 900.0)))
     except ContractError as error:
-        raise BagFormatError(f'{path}: {error}') from None
-    return Bag(path, trajectory, metadata, counts, truncated, health)
+        others = f' (messages of other runs: {foreign})' if foreign else ''
+        raise BagFormatError(f'{path}: run {run_id or "(none)"}: {error}{others}') from None
+    trajectory.meta.update(foreign_messages=foreign, run_id=run_id)
+    return Bag(path, trajectory, metadata, counts, truncated, health.get(run_id, {}))
 
 
-def _add_health(health: dict[str, NodeHealth], seen: set[tuple[str, int]], msg: Any,
-                log_time_ns: int) -> int:
-    """Count a DiagnosticArray's statuses per node; a status said again for the same step
-    (a node answering a repeated step) counts once, as the first message of a step does.
-    Returns how many statuses were rejected (a level that is none of diagnostic_msgs')."""
+def _add_health(health: dict[str, dict[str, NodeHealth]], seen: set[tuple[str, str, int]],
+                msg: Any, log_time_ns: int) -> int:
+    """Count a DiagnosticArray's statuses per run (its `run_id` value, '' if none) and node; a
+    status said again for the same step (a node answering a repeated step) counts once, as
+    the first message of a step does. Returns how many statuses were rejected (a level that
+    is none of diagnostic_msgs')."""
     rejected = 0
     for status in msg.status:
-        key = (str(status.name), log_time_ns)
+        run_id = next((str(kv.value) for kv in status.values if kv.key == contract.RUN_ID_KEY),
+                      '')
+        key = (run_id, str(status.name), log_time_ns)
         if key in seen:
             continue
         seen.add(key)
@@ -312,5 +355,6 @@ def _add_health(health: dict[str, NodeHealth], seen: set[tuple[str, int]], msg: 
             rejected += 1
             continue
         node = str(status.name).split(':', 1)[0]
-        health.setdefault(node, NodeHealth()).add(level, str(status.message))
+        per_node = health.setdefault(run_id, {})
+        per_node.setdefault(node, NodeHealth()).add(level, str(status.message))
     return rejected

@@ -3,7 +3,9 @@
 Starts metrics_recorder, plant_sim, nmpc_controller and weather_replayer, waits for the season
 to end (the replayer exits), stops the others with SIGINT (the recorder finalises the bag),
 scores the bag and leaves in --out: run.mcap and its rosbag2 metadata.yaml, trajectory.csv,
-scores.json, the figures and each node's log under logs/.
+scores.json, the figures and each node's log under logs/. The four nodes share a run identity
+drawn at start (`--run-id`): each sends it in every message and takes only messages that carry
+it, so two runs on one ROS domain do not steer each other.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from datetime import datetime
 import os
 from pathlib import Path
 import re
+import secrets
 import signal
 import subprocess
 import sys
@@ -24,7 +27,8 @@ from greenhouse_ros.cli.simulate import (add_controller_arguments, add_weather_a
                                          CONTROLLER_HELP)
 from greenhouse_ros.errors import GreenhouseError
 from greenhouse_ros.graph_config import (MetricsRecorderConfig, MODEL_OF_CONTROLLER,
-                                         NMPCControllerConfig, WeatherReplayerConfig)
+                                         NMPCControllerConfig, PlantSimConfig,
+                                         WeatherReplayerConfig)
 from greenhouse_ros.scores import markdown_table, score, write_figures, write_scores_json
 from greenhouse_ros.wiring import controller_name, make_weather, scenario_name
 
@@ -48,6 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='simulated seconds per wall second; 0 (default) = lock-step')
     parser.add_argument('--domain-id', type=int, default=None,
                         help="ROS_DOMAIN_ID of the graph (default: the environment's, else 0)")
+    parser.add_argument('--run-id', default=None, metavar='ID',
+                        help="run identity the nodes send and require (default: 'r' and 16 "
+                             'random hex digits; give one to attach a node of your own to the '
+                             'run)')
     parser.add_argument('--timeout-s', type=float, default=None,
                         help='give up after this wall time [s] (default: none)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
@@ -71,18 +79,20 @@ def _ros_args(params: Mapping[str, object]) -> list[str]:
 
 
 def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller: str,
-                  start: str) -> dict[str, list[str]]:
+                  start: str, run_id: str = '') -> dict[str, list[str]]:
     """The command line of each node, parameters validated by their config dataclasses."""
     replayer = WeatherReplayerConfig(weather=str(args.weather), start=start,
                                      days=float(args.days), seed=args.seed,
                                      horizon=args.horizon,
-                                     real_time_factor=args.real_time_factor)
+                                     real_time_factor=args.real_time_factor, run_id=run_id)
     nmpc = NMPCControllerConfig(model=MODEL_OF_CONTROLLER[args.controller], horizon=args.horizon,
-                                backend=args.backend, checkpoint=args.checkpoint)
+                                backend=args.backend, checkpoint=args.checkpoint, run_id=run_id)
     recorder = MetricsRecorderConfig(bag_path=str(bag), scenario=scenario,
-                                     controller=controller, start=start)
+                                     controller=controller, start=start, run_id=run_id)
+    plant = PlantSimConfig(run_id=run_id)
     sim_time = {'use_sim_time': True}   # everyone but the clock's owner
-    parameters = {'metrics_recorder': {**sim_time, **vars(recorder)}, 'plant_sim': sim_time,
+    parameters = {'metrics_recorder': {**sim_time, **vars(recorder)},
+                  'plant_sim': {**sim_time, 'run_id': plant.run_id},
                   'nmpc_controller': {**sim_time, **vars(nmpc)},
                   'weather_replayer': vars(replayer)}
     how = getattr(args, 'executables', 'module')
@@ -131,6 +141,12 @@ def _tail(path: Path, lines: int = 8) -> str:
     return '\n'.join(text[-lines:])
 
 
+def new_run_id() -> str:
+    """A run identity no other run on the domain is likely to have: 'r' and 64 random bits in
+    hex (the letter first, so that a parameter parser never reads it as a number)."""
+    return 'r' + secrets.token_hex(8)
+
+
 def run_graph(args: argparse.Namespace, out: Path, *,
               progress: Callable[[float], None] | None = None) -> Path:
     """Run the season through the graph; returns the bag path. Raises GraphError."""
@@ -150,7 +166,9 @@ def run_graph(args: argparse.Namespace, out: Path, *,
     files = []
     t0 = time.monotonic()
     try:
-        for name, command in node_commands(args, bag, scenario, controller, start).items():
+        run_id = getattr(args, 'run_id', None) or new_run_id()
+        commands = node_commands(args, bag, scenario, controller, start, run_id)
+        for name, command in commands.items():
             log = (logs / f'{name}.log').open('w')
             files.append(log)
             processes[name] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
@@ -197,6 +215,6 @@ def main(args: argparse.Namespace) -> int:
         write_figures(trajectory, out)
     print(markdown_table([scores]))
     print(f'health (/diagnostics): {bag.health_line() or "none recorded"}', file=sys.stderr)
-    print(f'{trajectory.steps} steps through the graph in {wall_s:.1f} s; wrote {out}/',
-          file=sys.stderr)
+    print(f'{trajectory.steps} steps through the graph (run {trajectory.meta["run_id"]}) in '
+          f'{wall_s:.1f} s; wrote {out}/', file=sys.stderr)
     return 0

@@ -17,9 +17,10 @@ from greenhouse_ros.bag.contract import Sample, Topic
 from greenhouse_ros.diagnostics import Diagnostic, HARDWARE_ID
 
 
-def to_msg(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64]
-           ) -> Float64MultiArray:
-    dims, data = contract.encode(topic, step, values)
+def to_msg(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64],
+           run_id: str) -> Float64MultiArray:
+    """The message of `topic` for step k, naming run `run_id` ('' : none)."""
+    dims, data = contract.encode(topic, step, values, run_id)
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
                       for label, size, stride in dims]
@@ -28,20 +29,28 @@ def to_msg(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64
     return msg
 
 
-def from_msg(topic: Topic, msg: Float64MultiArray) -> Sample:
-    """Raises ContractError naming topic, field and value."""
+def from_msg(topic: Topic, msg: Float64MultiArray, run_id: str) -> Sample:
+    """The message's sample if it keeps the contract and a node of run `run_id` sent it.
+
+    Raises:
+        ContractError: naming topic, field and value; ForeignMessageError (a ContractError)
+            for a message of another run.
+    """
     dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
-    return contract.decode(topic, dims, msg.data, msg.layout.data_offset)
+    sample = contract.decode(topic, dims, msg.data, msg.layout.data_offset)
+    return contract.require_run(topic, sample, run_id)
 
 
-def to_diagnostic_array(step: int, diagnostics: Sequence[Diagnostic], *, step_s: float = 900.0
-                        ) -> DiagnosticArray:
-    """The statuses of one step, stamped with its simulated time (as /clock says it)."""
+def to_diagnostic_array(step: int, diagnostics: Sequence[Diagnostic], run_id: str, *,
+                        step_s: float = 900.0) -> DiagnosticArray:
+    """The statuses of one step, stamped with its simulated time (as /clock says it); a
+    node of a run adds the key `run_id` to each status, so a bag's health is its run's."""
     msg = DiagnosticArray()
     msg.header.stamp = Time(sec=int(step * step_s), nanosec=0)
+    run = [KeyValue(key=contract.RUN_ID_KEY, value=run_id)] if run_id else []
     msg.status = [DiagnosticStatus(level=bytes([int(d.level)]), name=d.name, message=d.message,
                                    hardware_id=HARDWARE_ID,
-                                   values=[KeyValue(key=k, value=v) for k, v in d.values])
+                                   values=[KeyValue(key=k, value=v) for k, v in d.values] + run)
                   for d in diagnostics]
     return msg
 

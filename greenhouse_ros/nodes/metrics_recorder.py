@@ -45,7 +45,7 @@ class MetricsRecorder(Node):
         self.running = RunningScores()
         self.writer = BagWriter(path, chunk_size=c.chunk_size_kib * 1024, metadata={
             'scenario': c.scenario, 'controller': c.controller, 'start': c.start,
-            'step_s': '900.0', 'package_version': __version__,
+            'step_s': '900.0', 'package_version': __version__, 'run_id': c.run_id,
             'recorded_at': datetime.now().isoformat(timespec='seconds')})
         self._record(Clock, contract.CLOCK_TOPIC, contract.CLOCK_TYPE, self._on_clock)
         self._record(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTIC_ARRAY,
@@ -87,7 +87,7 @@ class MetricsRecorder(Node):
     def _on_message(self, topic: Topic, data: bytes) -> None:
         msg = deserialize_message(data, Float64MultiArray)
         try:
-            sample = from_msg(topic, msg)
+            sample = from_msg(topic, msg, self.config.run_id)
         except ContractError as error:
             self.assembler.rejected += 1
             self.rejections.report(topic.name, error)
@@ -108,7 +108,8 @@ class MetricsRecorder(Node):
     def _publish_metrics(self, step: int) -> None:
         metrics = self.running.metrics()
         values = [metrics[name] for name in contract.METRIC_FIELDS[:-1]]
-        msg = to_msg(contract.METRICS, step, [*values, float(self.assembler.rejected)])
+        msg = to_msg(contract.METRICS, step, [*values, float(self.assembler.rejected)],
+                     self.config.run_id)
         self._metrics_pub.publish(msg)
         self.writer.write(contract.METRICS.name, serialize_message(msg), int(step * 900e9))
 

@@ -65,7 +65,7 @@ class NMPCController(Node):
 
     def _on_input(self, topic: Topic, msg: Float64MultiArray) -> None:
         try:
-            sample = from_msg(topic, msg)
+            sample = from_msg(topic, msg, self.config.run_id)
         except ContractError as error:
             self.rejections.report(topic.name, error)
             return
@@ -89,13 +89,14 @@ class NMPCController(Node):
         fallback = contract.FALLBACK_CODES.get(status.fallback, 0)
         rejected, self._rejected_before = (self.rejections.total - self._rejected_before,
                                            self.rejections.total)
-        outputs = (to_msg(contract.CONTROL, k, u),
+        run = self.config.run_id
+        outputs = (to_msg(contract.CONTROL, k, u, run),
                    to_msg(contract.CONTROLLER_STATUS, k, [status.solve_time_s, status.iterations,
                                                           float(status.ok), fallback,
-                                                          float(bool(status.warning))]),
+                                                          float(bool(status.warning))], run),
                    to_diagnostic_array(k, [controller_diagnostic(
                        k, status, max_wall_time_s=self.config.max_wall_time_s,
-                       rejected_messages=rejected)]))
+                       rejected_messages=rejected)], run))
         for out, pub in zip(outputs, self._answer_publishers()):
             pub.publish(out)
         if not status.ok:

@@ -41,7 +41,8 @@ class PlantSim(Node):
         self.rejections = Rejections(self.get_logger())
         self._saturated = False               # the control in force was cut to the actuators
         self._rejected_before = 0             # rejections counted up to the previous step
-        self._health = to_diagnostic_array(0, [plant_diagnostic(0)])   # of the step published
+        # The health of the step published.
+        self._health = to_diagnostic_array(0, [plant_diagnostic(0)], self.config.run_id)
         self._measurement_pub = self.create_publisher(
             Float64MultiArray, contract.MEASUREMENT.name, _qos.PUBLISH)
         self._state_pub = self.create_publisher(Float64MultiArray, contract.STATE.name,
@@ -58,7 +59,7 @@ class PlantSim(Node):
 
     def _on_weather(self, msg: Float64MultiArray) -> None:
         try:
-            sample = from_msg(contract.WEATHER, msg)
+            sample = from_msg(contract.WEATHER, msg, self.config.run_id)
         except ContractError as error:
             return self.rejections.report(contract.WEATHER.name, error)
         k = sample.step
@@ -81,21 +82,23 @@ class PlantSim(Node):
                                                self.rejections.total)
             self._health = to_diagnostic_array(k, [plant_diagnostic(
                 k, clamped=report.clamped, saturated=self._saturated, missed_control=missed,
-                rejected_messages=rejected)])
+                rejected_messages=rejected)], self.config.run_id)
         self._d = sample.values
         self._step = k
         self._publish(k)
 
     def _publish(self, k: int) -> None:
-        self._measurement_pub.publish(to_msg(contract.MEASUREMENT, k, self.plant.output(self._x)))
-        self._state_pub.publish(to_msg(contract.STATE, k, self._x))
+        run = self.config.run_id
+        self._measurement_pub.publish(to_msg(contract.MEASUREMENT, k, self.plant.output(self._x),
+                                             run))
+        self._state_pub.publish(to_msg(contract.STATE, k, self._x, run))
         self._diagnostics_pub.publish(self._health)
         if self._applied_step == k:
-            self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u))
+            self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u, run))
 
     def _on_control(self, msg: Float64MultiArray) -> None:
         try:
-            sample = from_msg(contract.CONTROL, msg)
+            sample = from_msg(contract.CONTROL, msg, self.config.run_id)
         except ContractError as error:
             return self.rejections.report(contract.CONTROL.name, error)
         if sample.step != self._step or self._applied_step == self._step:
@@ -111,7 +114,8 @@ class PlantSim(Node):
 
     def _acknowledge(self, k: int) -> None:
         self._applied_step = k
-        self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u))
+        self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u,
+                                         self.config.run_id))
 
 
 def main(args: list[str] | None = None) -> int:

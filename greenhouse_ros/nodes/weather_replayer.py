@@ -67,10 +67,13 @@ class WeatherReplayer(Node):
         self._last_publish = time.monotonic()
         stamp = Time(sec=int(k * self.weather.step_s), nanosec=0)
         self._clock_pub.publish(Clock(clock=stamp))
-        self._weather_pub.publish(to_msg(contract.WEATHER, k, self.weather.forecast(k, 1)[0]))
+        run = self.config.run_id
+        self._weather_pub.publish(to_msg(contract.WEATHER, k, self.weather.forecast(k, 1)[0],
+                                         run))
         if k < self.steps:   # the final step is measured, not controlled: no forecast for it
             self._forecast_pub.publish(to_msg(contract.FORECAST, k,
-                                              self.weather.forecast(k, self.config.horizon)))
+                                              self.weather.forecast(k, self.config.horizon),
+                                              run))
         if not again and (k % 96 == 0 or k == self.steps):
             self.get_logger().info(f'day {k / 96:g} of {self.steps / 96:g}')
         else:
@@ -105,7 +108,7 @@ class WeatherReplayer(Node):
 
     def _on_applied_control(self, msg: Float64MultiArray) -> None:
         try:
-            sample = from_msg(contract.APPLIED_CONTROL, msg)
+            sample = from_msg(contract.APPLIED_CONTROL, msg, self.config.run_id)
         except ContractError as error:
             self.rejections.report(contract.APPLIED_CONTROL.name, error)
             return
@@ -114,7 +117,7 @@ class WeatherReplayer(Node):
 
     def _on_measurement(self, msg: Float64MultiArray) -> None:
         try:
-            sample = from_msg(contract.MEASUREMENT, msg)
+            sample = from_msg(contract.MEASUREMENT, msg, self.config.run_id)
         except ContractError:
             return   # the controller and the recorder report bad measurements
         if sample.step == self.steps == self._step and not self.finished:

@@ -9,8 +9,8 @@ from mcap_ros2.writer import Writer as Ros2Writer
 import numpy as np
 import pytest
 
-from greenhouse_ros.bag import (BagConflictError, BagFormatError, contract, read_bag, Sample,
-                                TrajectoryAssembler)
+from greenhouse_ros.bag import (BagConflictError, BagFormatError, BagRunError, contract,
+                                read_bag, Sample, TrajectoryAssembler)
 from greenhouse_ros.bag.schema import message_definition
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import RuleBasedController
@@ -26,21 +26,23 @@ def known_run():
     return run_closed_loop(RuleBasedController(), weather, scenario='hand', forecast_steps=6)
 
 
-def message(topic, step, values):
-    dims, data = contract.encode(topic, step, values)
+def message(topic, step, values, run_id=''):
+    dims, data = contract.encode(topic, step, values, run_id)
     return {'layout': {'dim': [{'label': label, 'size': size, 'stride': stride}
                                for label, size, stride in dims], 'data_offset': 0},
             'data': data}
 
 
-def write_foreign_bag(path, trajectory, *, extra=()):
-    """The run written by another program (mcap_ros2's writer) that follows the contract."""
+def write_foreign_bag(path, trajectory, *, extra=(), run_id='', recorded_run=None):
+    """The run written by another program (mcap_ros2's writer) that follows the contract: its
+    messages name run `run_id`, its metadata `recorded_run` (None: names no run)."""
     with path.open('wb') as f:
         writer = Ros2Writer(f)
         schema = writer.register_msgdef(contract.FLOAT64_MULTI_ARRAY,
                                         message_definition(contract.FLOAT64_MULTI_ARRAY))
+        run = {} if recorded_run is None else {'run_id': recorded_run}
         writer._writer.add_metadata('greenhouse_ros', {'controller': 'foreign',
-                                                       'scenario': 'hand'})
+                                                       'scenario': 'hand', **run})
         for k in range(len(trajectory)):
             rows = [(contract.WEATHER, trajectory.d[k]), (contract.MEASUREMENT, trajectory.y[k]),
                     (contract.STATE, trajectory.x[k])]
@@ -48,7 +50,7 @@ def write_foreign_bag(path, trajectory, *, extra=()):
                 rows += [(contract.APPLIED_CONTROL, trajectory.u[k]),
                          (contract.CONTROLLER_STATUS, [trajectory.solve_time_s[k], 0, 1, 0, 0])]
             for topic, values in rows:
-                writer.write_message(topic.name, schema, message(topic, k, values),
+                writer.write_message(topic.name, schema, message(topic, k, values, run_id),
                                      log_time=k * STEP_NS)
         for topic_name, msg in extra:
             writer.write_message(topic_name, schema, msg, log_time=0)
@@ -102,6 +104,58 @@ def test_different_messages_for_one_step_refuse_the_bag_unless_told(tmp_path, kn
     cli = subprocess.run([sys.executable, '-m', 'greenhouse_ros.cli.main', 'score', str(path),
                           '--on-conflict', 'first'], capture_output=True, text=True, timeout=120)
     assert cli.returncode == 0 and '1 conflicting messages (the first kept)' in cli.stderr
+
+
+def _other_runs_steps(trajectory, steps=(1, 2)):
+    """Plausible measurements and applied controls of other runs (another graph on the domain,
+    and a node of none) for steps the run has too, each different from the run's own."""
+    return [(topic.name, message(topic, k, values + 1.0, run_id))
+            for run_id in ('rother', '') for k in steps
+            for topic, values in ((contract.MEASUREMENT, trajectory.y[k]),
+                                  (contract.APPLIED_CONTROL, trajectory.u[k]))]
+
+
+def test_a_bag_is_scored_on_the_run_its_recorder_names(tmp_path, known_run):
+    """The recorder of one of two graphs on a domain keeps the other's messages too: they are
+    counted as foreign and left out, neither conflicts nor the trajectory."""
+    path = tmp_path / 'two_runs.mcap'
+    extra = _other_runs_steps(known_run)
+    write_foreign_bag(path, known_run, extra=extra, run_id='rours', recorded_run='rours')
+    bag = read_bag(path)
+    np.testing.assert_array_equal(bag.trajectory.y, known_run.y)
+    np.testing.assert_array_equal(bag.trajectory.u[:-1], known_run.u[:-1])
+    meta = bag.trajectory.meta
+    assert (meta['run_id'], meta['foreign_messages'], meta['conflicting_messages']) \
+        == ('rours', len(extra), 0)
+    cli = subprocess.run([sys.executable, '-m', 'greenhouse_ros.cli.main', 'score', str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0, cli.stderr
+    assert f'run rours: {known_run.steps} steps, 0 rejected messages, {len(extra)} messages ' \
+        'of other runs skipped' in cli.stderr
+
+
+def test_a_bag_of_several_runs_naming_none_is_refused_unless_told_which(tmp_path, known_run):
+    """Recorded by another tool, which names no run: which run the bag is the record of is not
+    the reader's call (`--run` says it); a bag of one run needs no choice."""
+    path = tmp_path / 'runs.mcap'
+    write_foreign_bag(path, known_run, extra=_other_runs_steps(known_run), run_id='rours')
+    with pytest.raises(BagRunError, match=r'messages of 3 runs \(\(none\): 4, rother: 4, '
+                                          r'rours: \d+\) and no run recorded.*--run ID'):
+        read_bag(path)
+    bag = read_bag(path, run='rours')
+    np.testing.assert_array_equal(bag.trajectory.y, known_run.y)
+    assert bag.trajectory.meta['foreign_messages'] == 8
+    with pytest.raises(BagRunError, match="no messages of run 'rnone'"):
+        read_bag(path, run='rnone')
+    score_cli = [sys.executable, '-m', 'greenhouse_ros.cli.main', 'score', str(path)]
+    cli = subprocess.run(score_cli, capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 2 and '--run ID says which one' in cli.stderr, cli.stderr
+    cli = subprocess.run(score_cli + ['--run', 'rours'], capture_output=True, text=True,
+                         timeout=120)
+    assert cli.returncode == 0 and '8 messages of other runs skipped' in cli.stderr, cli.stderr
+    alone = tmp_path / 'alone.mcap'
+    write_foreign_bag(alone, known_run, run_id='rours')
+    assert read_bag(alone).trajectory.meta['run_id'] == 'rours'
 
 
 def test_a_cut_off_bag_is_a_clear_error_unless_asked_to_recover(tmp_path, known_run):

@@ -1,5 +1,7 @@
 """The message contract: round trips, and every way a message can break it."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -25,6 +27,44 @@ def test_forecast_rows_carry_their_own_steps():
     sample = contract.decode(contract.FORECAST, dims, data)
     assert sample.step == 10
     np.testing.assert_array_equal(sample.values, table)
+
+
+def test_a_run_identity_is_a_third_trivial_dimension_and_its_data_reads_the_same():
+    values = [3.5, 500.0, 15.0, 80.0]
+    plain, plain_data = contract.encode(contract.MEASUREMENT, 7, values)
+    dims, data = contract.encode(contract.MEASUREMENT, 7, values, 'r0123abcd')
+    assert dims == plain + [('run:r0123abcd', 1, 1)] and data == plain_data
+    sample = contract.decode(contract.MEASUREMENT, dims, data)
+    assert (sample.step, sample.run_id) == (7, 'r0123abcd')
+    assert contract.decode(contract.MEASUREMENT, plain, data).run_id == ''
+    assert contract.require_run(contract.MEASUREMENT, sample, 'r0123abcd') is sample
+    for theirs, ours, said in ((sample, 'rmine', 'from run r0123abcd, not this run (rmine)'),
+                               (sample, '', 'from run r0123abcd, not this run (none)'),
+                               (contract.decode(contract.MEASUREMENT, plain, data), 'rmine',
+                                'from run (none), not this run (rmine)')):
+        with pytest.raises(contract.ForeignMessageError, match=re.escape(said)):
+            contract.require_run(contract.MEASUREMENT, theirs, ours)
+
+
+@pytest.mark.parametrize('run_dim, message', [
+    (('run:', 1, 1), "third dimension \\('run:', 1, 1\\) is not a run identity"),
+    (('run:a b', 1, 1), 'is not a run identity'),
+    (('run:' + 'x' * 65, 1, 1), 'is not a run identity'),
+    (('run:r1', 2, 1), "\\('run:r1', 2, 1\\) is not a run identity"),
+    (('run:r1', 1, 4), 'is not a run identity'),
+    (('sample', 1, 1), 'is not a run identity'),
+])
+def test_a_malformed_run_identity_is_refused_by_name(run_dim, message):
+    dims, data = contract.encode(contract.CONTROL, 0, [0.0, 0.0, 0.0])
+    with pytest.raises(ContractError, match=message):
+        contract.decode(contract.CONTROL, dims + [run_dim], data)
+    with pytest.raises(ContractError, match='layout has 4 dimensions'):
+        contract.decode(contract.CONTROL, dims + [('run:r1', 1, 1), run_dim], data)
+
+
+def test_encode_refuses_a_malformed_run_identity():
+    with pytest.raises(ContractError, match=r"run_id='a b': expected 1-64 letters"):
+        contract.encode(contract.CONTROL, 0, [0.0, 0.0, 0.0], 'a b')
 
 
 def test_topic_names_are_the_public_interface():

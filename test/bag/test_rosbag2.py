@@ -12,17 +12,25 @@ from rosgraph_msgs.msg import Clock
 import yaml
 
 from greenhouse_ros.bag import BagWriter, contract, read_bag, rosbag2
+from greenhouse_ros.diagnostics import Level, plant_diagnostic
 from greenhouse_ros.errors import GreenhouseError
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import to_msg
+from greenhouse_ros.nodes._messages import to_diagnostic_array, to_msg
 from greenhouse_ros.wiring import make_weather
 
 STEP_NS = 900 * 10 ** 9
+RUN = 'rtest'
+"""The run every message names: a third layout dimension, which rosbags decodes as any other."""
 
 
-def write_small_bag(path: Path, steps: int = 3) -> dict[str, int]:
-    """A bag of `steps` control steps on four topics; returns the messages per topic."""
-    writer = BagWriter(path, metadata={'controller': 'rule', 'scenario': 'test'})
+def write_small_bag(path: Path, steps: int = 3, *, diagnostics: bool = False
+                    ) -> dict[str, int]:
+    """A bag of `steps` control steps on four topics (and, if `diagnostics`, the plant's
+    health of this run, OK, after another run's and a runless node's, clamped); returns the
+    messages per topic."""
+    writer = BagWriter(path, metadata={'controller': 'rule', 'scenario': 'test', 'run_id': RUN})
+    if diagnostics:
+        writer.add_topic(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTIC_ARRAY, _qos.OFFERED)
     writer.add_topic(contract.CLOCK_TOPIC, contract.CLOCK_TYPE, _qos.OFFERED)
     for topic in (contract.WEATHER, contract.MEASUREMENT, contract.APPLIED_CONTROL):
         writer.add_topic(topic.name, contract.FLOAT64_MULTI_ARRAY, _qos.OFFERED)
@@ -34,12 +42,16 @@ def write_small_bag(path: Path, steps: int = 3) -> dict[str, int]:
         writer.write(contract.CLOCK_TOPIC, serialize_message(clock), k * STEP_NS)
         d = weather.forecast(k, 1)[0]
         writer.write(contract.WEATHER.name,
-                     serialize_message(to_msg(contract.WEATHER, k, d)), k * STEP_NS)
+                     serialize_message(to_msg(contract.WEATHER, k, d, RUN)), k * STEP_NS)
         writer.write(contract.MEASUREMENT.name,
-                     serialize_message(to_msg(contract.MEASUREMENT, k, y + k)), k * STEP_NS)
+                     serialize_message(to_msg(contract.MEASUREMENT, k, y + k, RUN)), k * STEP_NS)
+        for run_id, clamped in (('rother', ('x_temp',)), ('', ('x_dw',)), (RUN, ())):
+            if diagnostics:
+                health = to_diagnostic_array(k, [plant_diagnostic(k, clamped=clamped)], run_id)
+                writer.write(contract.DIAGNOSTICS_TOPIC, serialize_message(health), k * STEP_NS)
         if k < steps:
             writer.write(contract.APPLIED_CONTROL.name,
-                         serialize_message(to_msg(contract.APPLIED_CONTROL, k, u)),
+                         serialize_message(to_msg(contract.APPLIED_CONTROL, k, u, RUN)),
                          k * STEP_NS)
     writer.close()
     return {contract.CLOCK_TOPIC: steps + 1, contract.WEATHER.name: steps + 1,
@@ -59,11 +71,23 @@ def test_the_folder_and_the_file_open_in_rosbags_and_every_message_decodes(tmp_p
                 if connection.topic == contract.MEASUREMENT.name:
                     step = timestamp // STEP_NS
                     assert msg.data[0] == step   # the contract's leading step field
+                    assert msg.layout.dim[2].label == f'run:{RUN}'
                     assert msg.data[1] == pytest.approx(30.0 + step)
                 if connection.topic == contract.CLOCK_TOPIC:
                     assert msg.clock.sec * 10 ** 9 == timestamp
             assert seen == counts
             assert reader.duration == 3 * STEP_NS + 1
+
+
+def test_a_bags_health_is_its_runs_own(tmp_path):
+    """Statuses of another run (another graph on the domain) and of a node of none, for the
+    same node name and steps, are left out of the bag's health."""
+    path = tmp_path / 'run' / 'run.mcap'
+    write_small_bag(path, diagnostics=True)
+    health = read_bag(path).health
+    assert set(health) == {'plant_sim'}
+    assert health['plant_sim'].worst is Level.OK
+    assert health['plant_sim'].counts[Level.OK.name] == 4
 
 
 def test_metadata_is_rosbag2s_version_9_in_the_folder_and_in_the_file(tmp_path):

@@ -15,6 +15,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from greenhouse_ros.bag import BagFormatError, contract, read_bag
+from greenhouse_ros.bag.contract import ForeignMessageError
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
 from greenhouse_ros.diagnostics import Level
 from greenhouse_ros.errors import ContractError
@@ -86,40 +87,80 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
     np.testing.assert_array_equal(csv.y, bag.trajectory.y)
 
 
+def test_two_runs_on_one_domain_do_not_steer_each_other(ros_env, tmp_path):
+    """Two seasons through two graphs on one ROS domain at once (before run identities, one
+    bag was refused for 196 conflicting messages and the other run hung at step 0): each
+    trajectory is its own in-process run's, bit for bit, and each bag counts the other's."""
+    runs = {}
+    for seed in (1, 2):
+        out = tmp_path / f'seed{seed}'
+        runs[seed] = (out, subprocess.Popen(
+            [executable('greenhouse-ros'), 'run', '--controller', 'rule', '--days', '2',
+             '--seed', str(seed), '--out', str(out), '--no-figures', '--timeout-s', '200'],
+            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    bags = {}
+    for seed, (out, process) in runs.items():
+        _, stderr = process.communicate(timeout=300)
+        assert process.returncode == 0, stderr
+        bags[seed] = bag = read_bag(out / 'run.mcap')
+        assert f'(run {bag.trajectory.meta["run_id"]})' in stderr
+        weather = make_weather('synthetic', days=2, seed=seed)
+        reference = run_closed_loop(make_controller('rule'), weather, forecast_steps=24)
+        assert_same_trajectory(bag.trajectory, reference)
+        # Its health is its own nodes': one status per step each.
+        assert {node: sum(h.counts.values()) for node, h in bag.health.items()} \
+            == {'nmpc_controller': 2 * 96, 'plant_sim': 2 * 96 + 1}
+    assert bags[1].trajectory.meta['run_id'] != bags[2].trajectory.meta['run_id']
+    # They did hear each other: the recorders kept the other run's messages, left out.
+    assert sum(b.trajectory.meta['foreign_messages'] for b in bags.values()) > 0
+
+
 def test_the_injectors_kinds_each_break_the_contract_their_own_way():
-    """The stranger's 17 kinds, decoded offline: each refused with its own reason on every
-    input topic, but the foreign step, which is valid (and only foreign to the season)."""
+    """The stranger's 18 kinds, decoded offline: each refused with its own reason on every
+    input topic, but the foreign step, which is valid (and only foreign to the season); its
+    forgeries of the current step are valid but of another run (or of none)."""
     assert len(injector.KINDS) >= 15
     for kind, (make, reason) in injector.KINDS.items():
         for topic in injector.TOPICS:
             dims, data, offset = make(topic)
             if reason is None:
-                assert contract.decode(topic, dims, data, offset).step == injector.FOREIGN_STEP
+                sample = contract.decode(topic, dims, data, offset)
+                assert (sample.step, sample.run_id) == (injector.FOREIGN_STEP, injector.RUN)
                 continue
             with pytest.raises(ContractError) as refused:
                 contract.decode(topic, dims, data, offset)
             assert reason in str(refused.value), (kind, topic.name, str(refused.value))
+    for kind, run_id in injector.FORGERIES.items():
+        for topic in injector.TOPICS:
+            sample = contract.decode(topic, *injector._valid(topic, 7, run_id))
+            with pytest.raises(ForeignMessageError, match=f'step 7: from run '
+                               f'{run_id or "[(]none[)]"}, not this run [(]{injector.RUN}[)]'):
+                contract.require_run(topic, sample, injector.RUN)
 
 
 def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(graph, tmp_path):
-    """17 kinds of bad or foreign message on every input topic before and during a season:
+    """18 kinds of bad or foreign message on every input topic before and during a season,
+    and valid, plausible forgeries of every step the graph reaches (of no run, of another):
     the bag's trajectory and scores are simulate's, bit for bit."""
     bag_path = tmp_path / 'dirty.mcap'
+    run = f'run_id:={injector.RUN}'
     stranger = subprocess.Popen([executable('python'), injector.__file__, '20'], env=graph.env,
                                 stdout=subprocess.PIPE, text=True)
-    graph.start('metrics_recorder', f'bag_path:={bag_path}')
-    graph.start('plant_sim')
-    graph.start('nmpc_controller', 'model:=rule')
+    graph.start('metrics_recorder', f'bag_path:={bag_path}', run)
+    graph.start('plant_sim', run)
+    graph.start('nmpc_controller', 'model:=rule', run)
     time.sleep(3.0)   # let the bad messages flow before and during the season
-    graph.start('weather_replayer', 'days:=10.0')
+    graph.start('weather_replayer', 'days:=10.0', run)
     assert graph.wait('weather_replayer', timeout=120) == 0, graph.log('weather_replayer')
-    sent = int(stranger.communicate(timeout=60)[0])
+    sent, forged = (int(n) for n in stranger.communicate(timeout=60)[0].split())
     graph.stop()
-    assert sent > 1000
+    assert sent > 1000 and forged > 100 * len(injector.TOPICS), (sent, forged)
     bag = read_bag(bag_path)
     assert bag.trajectory.steps == 960, bag.counts
     assert bag.trajectory.meta['rejected_messages'] > 100
     assert bag.trajectory.meta['conflicting_messages'] == 0
+    assert bag.trajectory.meta['run_id'] == injector.RUN
+    assert bag.trajectory.meta['foreign_messages'] > 100   # recorded, and left out of the run
     reference = simulate('rule', 10)
     for name in ('d', 'x', 'y'):
         np.testing.assert_array_equal(getattr(bag.trajectory, name), getattr(reference, name))
@@ -137,6 +178,10 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
             assert any(fault_kind(reason) in line for line in named), kind
     assert 'messages on /greenhouse/control so far' in plant_log   # floods are summarised
     assert f'/greenhouse/weather: step {injector.FOREIGN_STEP} after step' in plant_log
+    for run_id in injector.FORGERIES.values():   # the forgeries: refused, and named as such
+        said = f'from run {run_id or "(none)"}, not this run ({injector.RUN})'
+        assert fault_kind(said) in ' '.join(named), said
+        assert said in controller_log, said
     for topic in ('measurement', 'weather_forecast', 'applied_control'):
         assert f'dropped: /greenhouse/{topic}: ' in controller_log, topic
     assert 'dropped: /greenhouse/applied_control: ' in graph.log('weather_replayer')
