@@ -48,7 +48,7 @@ class Profiler:
         self.steps: list[dict[str, float]] = []
         self.line_search_unmet = 0   # the direct RTI's own count (sqpmethod reports none)
         self._current: dict[str, float] = defaultdict(float)
-        act, arguments, solver = controller.act, mpc._arguments, mpc._solver
+        act, arguments, solver = controller.act, mpc.ocp.arguments, mpc.solver.function
 
         def timed_act(*args: Any, **kwargs: Any) -> Any:
             self._current = defaultdict(float)
@@ -78,8 +78,8 @@ class Profiler:
 
         # Instance attributes shadow the methods: this profiler's timers, nothing else changes.
         controller.act = timed_act
-        setattr(mpc, '_arguments', timed_arguments)
-        setattr(mpc, '_solver', _SolverProxy(solver, timed_solver))
+        setattr(mpc.ocp, 'arguments', timed_arguments)
+        mpc.solver.function = _SolverProxy(solver, timed_solver)
 
 
 class _SolverProxy:

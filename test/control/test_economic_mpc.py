@@ -62,7 +62,7 @@ def test_solver_exception_uses_the_previous_plan(monkeypatch):
     def broken(**_):
         raise RuntimeError('solver crashed')
 
-    monkeypatch.setattr(mpc, '_solver', broken)
+    monkeypatch.setattr(mpc.solver, 'function', broken)
     u1, status1 = mpc.act(Measurement(1, y, u0), WEATHER.forecast(1, 8))
     assert not status1.ok and status1.fallback == 'previous_plan'
     assert 'solver crashed' in status1.reason
@@ -181,3 +181,45 @@ def test_the_direct_real_time_iteration_needs_the_gauss_newton_hessian():
     with pytest.raises(ConfigError, match="hessian='exact'"):
         MPCConfig(solver='rti', rti_method='direct', hessian='exact')
     MPCConfig(solver='ipopt', rti_method='direct', hessian='exact')   # IPOPT: no matter
+
+
+def test_every_configuration_names_a_back_end_and_one_can_be_plugged_in():
+    """The solvers are back-ends beside one formulation: each (solver, rti_method) has a
+    builder, and a builder from outside drives the same MPC (here IPOPT with its calls
+    counted, and a real-time iteration that never moves, which must fall back)."""
+    from greenhouse_ros.control import nlp_solvers
+    names = {nlp_solvers.backend_name(MPCConfig(solver=solver, rti_method=method,
+                                                hessian='gauss-newton'))
+             for solver in ('ipopt', 'rti') for method in ('sqpmethod', 'direct')}
+    assert names == set(nlp_solvers.BACKENDS)
+    calls = []
+
+    def counted_ipopt(ocp, config):
+        solver = nlp_solvers.ipopt(ocp, config)
+        inner = solver.function
+        solver.function = type('Counted', (), {
+            '__call__': lambda self, **a: calls.append(a) or inner(**a),
+            'stats': lambda self: inner.stats()})()
+        return solver
+
+    y = VanHentenPlant().output(X0)
+    forecast = WEATHER.forecast(0, 8)
+    reference = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8))
+    plugged = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8), backend=counted_ipopt)
+    u_ref, _ = reference.act(Measurement(0, y, np.zeros(3)), forecast)
+    u, status = plugged.act(Measurement(0, y, np.zeros(3)), forecast)
+    assert status.ok and len(calls) == 1
+    np.testing.assert_array_equal(u, u_ref)
+
+    def standing_still(ocp, config):
+        still = type('Still', (), {
+            '__call__': lambda self, **a: {'x': a['x0'], 'lam_x': a['x0'] * 0,
+                                           'lam_g': np.zeros(ocp.g.numel())},
+            'stats': lambda self: {'return_status': 'Maximum_Iterations_Exceeded',
+                                   'iter_count': 1}})()
+        return nlp_solvers.NLPSolver('still', still, nlp_solvers.RTI_SUCCESS, real_time=True)
+
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8), backend=standing_still)
+    u, status = mpc.act(Measurement(0, y, np.zeros(3)), forecast)
+    assert not status.ok and status.reason == nlp_solvers.RTI_NO_STEP
+    assert status.fallback == 'hold' and np.array_equal(u, np.zeros(3))

@@ -7,7 +7,7 @@ import pytest
 
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import (economic_mpc, EconomicMPC, Measurement, MPCConfig,
-                                    VanHentenPrediction)
+                                    nlp_solvers, VanHentenPrediction)
 from greenhouse_ros.plant import VanHentenPlant
 from greenhouse_ros.plant.plant import ACTUATOR_MAX
 from greenhouse_ros.wiring import make_weather, NEURAL_MPC
@@ -33,15 +33,15 @@ def _run(name, method, weather, steps, **settings):
                      expand=name == 'van_henten', **settings)
     mpc = EconomicMPC(_prediction(name), config)
     calls = []
-    solver = mpc._solver
+    solver = mpc.solver.function
     original = solver.__call__
 
     def counted(**arguments):
         result = original(**arguments)
         calls.append(solver.stats())
         return result
-    mpc._solver = type('Counted', (), {'__call__': lambda self, **a: counted(**a),
-                                       'stats': lambda self: solver.stats()})()
+    mpc.solver.function = type('Counted', (), {'__call__': lambda self, **a: counted(**a),
+                                               'stats': lambda self: solver.stats()})()
     trajectory = run_closed_loop(mpc, weather, steps=steps, forecast_steps=HORIZON)
     return trajectory, calls
 
@@ -66,8 +66,8 @@ def test_direct_rti_follows_sqpmethod_step_for_step(name, line_search_steps, wea
 def test_a_failed_qp_is_a_failure_that_says_so(weather, monkeypatch):
     # sqpmethod hides a failed QP behind its iteration limit (the MPC's "no step" check);
     # the direct iteration stops at the failure and names it.
-    monkeypatch.setitem(economic_mpc._QUIET_QP, 'qrqp',
-                        {**economic_mpc._QUIET_QP['qrqp'], 'max_iter': 0})
+    monkeypatch.setitem(nlp_solvers._QUIET_QP, 'qrqp',
+                        {**nlp_solvers._QUIET_QP['qrqp'], 'max_iter': 0})
     trajectory, calls = _run('van_henten', 'direct', weather, 2, qp_solver='qrqp')
     assert not trajectory.ok[0] and trajectory.status[0].startswith('QP failed: ')
     assert calls[0]['iter_count'] == 0 and not calls[0]['success']

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from greenhouse_ros.closed_loop import run_closed_loop
-from greenhouse_ros.control import economic_mpc, EconomicMPC, MPCConfig
+from greenhouse_ros.control import economic_mpc, EconomicMPC, MPCConfig, nlp_solvers
 from greenhouse_ros.control.base import ControlStatus, Measurement
 from greenhouse_ros.control.constraints import InputLimits
 from greenhouse_ros.control.prediction import History
@@ -145,8 +145,8 @@ def test_a_real_time_iteration_that_takes_no_step_is_a_failure(weather, monkeypa
     # would read as a normal outcome. Forced here whatever the model: qrqp with no iterations
     # fails every QP (HiGHS at 1e-10 failed with the models shipped before, not with these).
     # The default 'direct' iteration names a failed QP itself (test/control/test_rti.py).
-    monkeypatch.setitem(economic_mpc._QUIET_QP, 'qrqp',
-                        {**economic_mpc._QUIET_QP['qrqp'], 'max_iter': 0})
+    monkeypatch.setitem(nlp_solvers._QUIET_QP, 'qrqp',
+                        {**nlp_solvers._QUIET_QP['qrqp'], 'max_iter': 0})
     mpc = EconomicMPC(NeuralPrediction(load_default('gru')),
                       replace(NEURAL_MPC, horizon=SHORT, max_wall_time_s=60.0, qp_solver='qrqp',
                               rti_method='sqpmethod'))
@@ -225,24 +225,24 @@ def test_single_and_multiple_shooting_pose_the_same_neural_nlp(recorded, weather
     values = {}
     for shooting in ('multiple', 'single'):
         mpc = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=n, shooting=shooting))
-        p = mpc._arguments(z0, forecast, recorded.y[12], recorded.u[11],
-                           forecast[:, 0] < NIGHT_RADIATION)['p']
-        _, y = mpc._rollout(z0, w * mpc._u_max[:, None], forecast.T)
+        p = mpc.ocp.arguments(z0, forecast, recorded.y[12], recorded.u[11],
+                              forecast[:, 0] < NIGHT_RADIATION, None)['p']
+        _, y = mpc.ocp.rollout(z0, w * mpc.ocp.u_max[:, None], forecast.T)
         lifted = [] if shooting == 'single' else [
             (np.asarray(y) / prediction.y_scale[:, None]).T.ravel()]
         x = np.concatenate([w.T.ravel(), *lifted, slacks.T.ravel()])
         f, g = (np.asarray(v, dtype=float).ravel()
-                for v in mpc._solver.get_function('nlp_fg')(x, p))
+                for v in mpc.solver.get_function('nlp_fg')(x, p))
         values[shooting] = (f, g, x, p, mpc)
     (f_ms, g_ms, x_ms, p_ms, ms), (f_ss, g_ss, _, _, _) = values['multiple'], values['single']
     np.testing.assert_allclose(f_ms, f_ss, rtol=1e-10)
     np.testing.assert_allclose(g_ms[:3 * n], g_ss[:3 * n], atol=1e-12)           # moves
     np.testing.assert_allclose(g_ms[3 * n:7 * n], 0.0, atol=1e-9)                 # defects
     np.testing.assert_allclose(g_ms[7 * n:], g_ss[3 * n:], rtol=1e-9, atol=1e-12)  # soft
-    outputs = ms._solver.get_function('nlp_jac_fg')(x_ms, p_ms)
+    outputs = ms.solver.get_function('nlp_jac_fg')(x_ms, p_ms)
     jacobian = next(np.asarray(ca.DM(v)) for v in outputs
                     if ca.DM(v).shape == (g_ms.size, x_ms.size))
-    nlp_fg, step = ms._solver.get_function('nlp_fg'), 1e-6
+    nlp_fg, step = ms.solver.get_function('nlp_fg'), 1e-6
     for column in (0, 3 * n - 1, 3 * n + 2, 7 * n - 3):   # inputs and lifted outputs
         e = np.zeros_like(x_ms)
         e[column] = step

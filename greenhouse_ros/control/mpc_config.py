@@ -1,0 +1,145 @@
+"""Settings of the economic MPC (SPEC §3): its problem, and the solver that works on it.
+
+One frozen dataclass, validated on construction; `control/ocp.py` reads the problem's fields
+(horizon, weights, bounds, shooting), `control/nlp_solvers.py` the solver's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from greenhouse_ros.control.constraints import BoundTightening, InputLimits, OutputBounds
+from greenhouse_ros.errors import require
+
+SOLVERS = ('ipopt', 'rti')
+RTI_METHODS = ('sqpmethod', 'direct')
+HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Settings of the economic MPC; defaults are the paper's (SPEC §3)."""
+
+    horizon: int = 24
+    """Prediction horizon N [steps of 900 s]."""
+    q_y: float = 1000.0
+    """Weight of dry weight y1 [per g m-2]."""
+    q_u: tuple[float, float, float] = (10.0, 1.0, 1.0)
+    """Weights of the inputs [per unit of u]."""
+    slack_linear: float = 2e4
+    """Linear penalty per unit of range-normalised bound violation per step."""
+    slack_quadratic: float = 2e5
+    """Quadratic penalty per squared unit of range-normalised violation per step."""
+    limits: InputLimits = field(default_factory=InputLimits)
+    bounds: OutputBounds = field(default_factory=OutputBounds)
+    tightening: BoundTightening = field(default_factory=BoundTightening)
+    """Margins inside the temperature minimum and RH maximum along the horizon (none by
+    default: the van Henten MPC plans with the true model)."""
+    shooting: str = 'multiple'
+    """'multiple' (model states are decision variables) or 'single' (states eliminated)."""
+    expand: bool = True
+    """Expand the NLP into CasADi SX (fast for the van Henten model; large networks may
+    solve faster as MX)."""
+    tol: float = 1e-6
+    """IPOPT convergence tolerance."""
+    max_iter: int = 200
+    """IPOPT iteration limit per solve."""
+    mu_init: float = 1e-7
+    """IPOPT's initial barrier parameter. A warm start sits next to the previous optimum, so
+    a small barrier (with `warm_start_push`) lets IPOPT finish in a few iterations: MPC24's
+    median solve 4.3-7.2 ms instead of 14.6-16.3 (mu_init 1e-3, IPOPT's push 1e-3) on
+    paper-week, season-40, synthetic-40 and bleiswijk-autumn, the same EPI to 1e-4 and no
+    more violations (README, "Where a step's time goes")."""
+    warm_start_push: float = 1e-9
+    """How far IPOPT moves a warm start into the interior of its bounds (its
+    warm_start_bound_push, _mult_bound_push and _slack_bound_push)."""
+    max_wall_time_s: float = 2.0
+    """Time budget per solve [s]; beyond it the fallback acts."""
+    hessian: str = 'exact'
+    """'exact', 'limited-memory' (L-BFGS, IPOPT only) or 'gauss-newton' (the objective's
+    Hessian alone, plus `regularization`: no second derivatives of the model, which for a
+    network are most of the cost of an iteration)."""
+    solver: str = 'ipopt'
+    """'ipopt' (interior point, solved to `tol`) or 'rti' (real-time iteration:
+    `sqp_iterations` QP steps from the shifted previous solution, by `rti_method`)."""
+    sqp_iterations: int = 1
+    """QP steps per sample of the real-time iteration (more when it starts cold)."""
+    line_search_steps: int = 3
+    """Real-time iteration: backtracking steps of the line search (0: every QP step whole)."""
+    qp_solver: str = 'qrqp'
+    """QP solver of the real-time iteration (one that ships with CasADi)."""
+    qp_feasibility_tolerance: float = 1e-3
+    """HiGHS: primal and dual feasibility tolerance of each QP, in the NLP's scaled units
+    (inputs over u_max, outputs over their training span). At HiGHS's default 1e-7 its QP
+    solver claimed optimality with residuals of 1e-4 and then declared most neural QPs a
+    'Solve error', so sqpmethod took no step: on one day of season-40 GRU24 kept its previous
+    plan on 84 of 96 steps. At 1e-3 every QP of that day was accepted; each real-time
+    iteration re-linearises, so the residual of one step does not accumulate."""
+    regularization: float = 1e-3
+    """Gauss-Newton: weight added to the Hessian's diagonal for inputs and lifted states (a
+    Levenberg-Marquardt damping of the step; the optimum does not change)."""
+    parallel_threads: int = 1
+    """Threads that evaluate the horizon's stages of a lifted network model at once: the
+    model's one-window network mapped over the stages, or its `batched_network` split into
+    that many batches (the shipped networks' casadi back-end)."""
+    rti_method: str = 'sqpmethod'
+    """Real-time iteration: 'sqpmethod' (CasADi's) or 'direct' (`control/rti.py`: the same
+    Gauss-Newton step and line search without sqpmethod's second Jacobian per iteration)."""
+    generated_code: bool = False
+    """Direct real-time iteration: evaluate the NLP's functions as compiled C
+    (`control/codegen.py`: built once per model and setting, about 2 minutes for GRU24, then
+    cached; its step then takes 0.78-0.92 of the VM's here), or in CasADi's VM."""
+    move_weight: float = 0.0
+    """Quadratic penalty on the plan's input moves (each divided by u_max), in units of the
+    normalised objective: smoother plans (a network's optimum can zigzag the inputs). 0: the
+    paper's objective (README, "Solvers", for what it changed)."""
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',
+                self.horizon, 'an integer in [1, 96]')
+        require(self.q_y >= 0, 'q_y', self.q_y, '>= 0')
+        require(len(self.q_u) == 3 and min(self.q_u) >= 0, 'q_u', self.q_u, 'three values >= 0')
+        require(self.slack_linear >= 0, 'slack_linear', self.slack_linear, '>= 0')
+        require(self.slack_quadratic >= 0, 'slack_quadratic', self.slack_quadratic, '>= 0')
+        require(self.shooting in ('multiple', 'single'), 'shooting', self.shooting,
+                "'multiple' or 'single'")
+        require(self.tol > 0, 'tol', self.tol, '> 0')
+        require(self.max_iter >= 0, 'max_iter', self.max_iter, '>= 0')
+        require(self.mu_init > 0, 'mu_init', self.mu_init, '> 0')
+        require(self.warm_start_push > 0, 'warm_start_push', self.warm_start_push, '> 0')
+        require(self.max_wall_time_s > 0, 'max_wall_time_s', self.max_wall_time_s, '> 0')
+        require(self.hessian in HESSIANS, 'hessian', self.hessian, f'one of {HESSIANS}')
+        require(self.solver in SOLVERS, 'solver', self.solver, f'one of {SOLVERS}')
+        require(not (self.solver == 'rti' and self.hessian == 'limited-memory'), 'hessian',
+                self.hessian, "'exact' or 'gauss-newton' with solver='rti'")
+        require(isinstance(self.sqp_iterations, int) and self.sqp_iterations >= 1,
+                'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
+        require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')
+        require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
+        require(self.rti_method in RTI_METHODS, 'rti_method', self.rti_method,
+                f'one of {RTI_METHODS}')
+        require(not (self.solver == 'rti' and self.rti_method == 'direct'
+                     and self.hessian != 'gauss-newton'),
+                'hessian', self.hessian, "'gauss-newton' with rti_method='direct'")
+        require(not self.generated_code or (self.solver == 'rti'
+                                            and self.rti_method == 'direct'),
+                'generated_code', self.generated_code,
+                "only with solver='rti' and rti_method='direct'")
+        # HiGHS refuses feasibility tolerances outside [1e-10, inf).
+        require(self.qp_feasibility_tolerance >= 1e-10, 'qp_feasibility_tolerance',
+                self.qp_feasibility_tolerance, '>= 1e-10')
+        require(isinstance(self.parallel_threads, int) and self.parallel_threads >= 1,
+                'parallel_threads', self.parallel_threads, 'an integer >= 1')
+        b = self.bounds
+        span = min(b.night_temp_c[1] - b.night_temp_c[0], b.day_temp_c[1] - b.day_temp_c[0])
+        t = self.tightening
+        require(max(t.temp_c) < span, 'tightening.temp_c', t.temp_c,
+                f'margins below the narrowest temperature band ({span:g} °C)')
+        require(max(t.temp_c) + max(t.temp_high_c) < span, 'tightening.temp_high_c',
+                t.temp_high_c, f'margins that with tightening.temp_c={t.temp_c} leave some of '
+                f'the narrowest temperature band ({span:g} °C)')
+        require(max(t.co2_ppm) < b.co2_max_ppm, 'tightening.co2_ppm', t.co2_ppm,
+                f'margins below the CO2 maximum ({b.co2_max_ppm:g} ppm)')
+        require(max(self.tightening.rh_pct) < b.rh_max_pct - b.rh_min_pct, 'tightening.rh_pct',
+                self.tightening.rh_pct,
+                f'margins below the RH band ({b.rh_max_pct - b.rh_min_pct:g} % RH)')
