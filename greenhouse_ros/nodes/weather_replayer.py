@@ -30,6 +30,10 @@ _GRAPH = ((contract.MEASUREMENT.name, 1, 3), (contract.CONTROL.name, 1, 2),
           (contract.APPLIED_CONTROL.name, 1, 3))
 # Readers our own writers must have matched (DDS matching, not only graph discovery).
 _MATCHED = ((contract.WEATHER.name, 2), (contract.FORECAST.name, 2))
+STARTUP_REPEAT_S = 1.0
+"""Lock-step: step 0 is said again this often [s] until this run's plant has measured it.
+The readiness check counts nodes, not runs (another graph on the domain satisfies it), and the
+plant's reader is volatile, so a plant that starts after step 0 was said never hears it."""
 
 
 class WeatherReplayer(Node):
@@ -44,6 +48,7 @@ class WeatherReplayer(Node):
         self.rejections = Rejections(self.get_logger())
         self._step = -1
         self._last_publish = 0.0
+        self._measured = -1   # the last step this run's plant measured
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, _qos.PUBLISH)
         self._weather_pub = self.create_publisher(Float64MultiArray, contract.WEATHER.name,
                                                   _qos.PUBLISH)
@@ -100,6 +105,10 @@ class WeatherReplayer(Node):
         if c.real_time_factor > 0:
             if self._step < self.steps:
                 self._publish_step(self._step + 1)
+        elif self._step == 0 and self._measured < 0 and \
+                now - self._last_publish > min(STARTUP_REPEAT_S, c.step_timeout_s):
+            self.get_logger().info('no measurement of step 0 yet: publishing it again')
+            self._publish_step(0)
         elif now - self._last_publish > c.step_timeout_s:
             # A message was lost (or the loop is slower than the timeout): say it again.
             self.get_logger().warn(f'no applied control for step {self._step} after '
@@ -120,6 +129,7 @@ class WeatherReplayer(Node):
             sample = from_msg(contract.MEASUREMENT, msg, self.config.run_id)
         except ContractError:
             return   # the controller and the recorder report bad measurements
+        self._measured = max(self._measured, sample.step)
         if sample.step == self.steps == self._step and not self.finished:
             self.get_logger().info(f'season complete: {self.steps} steps')
             unacked = _qos.unacknowledged({contract.CLOCK_TOPIC: self._clock_pub,

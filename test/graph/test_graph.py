@@ -115,6 +115,27 @@ def test_two_runs_on_one_domain_do_not_steer_each_other(ros_env, tmp_path):
     assert sum(b.trajectory.meta['foreign_messages'] for b in bags.values()) > 0
 
 
+def test_a_plant_that_starts_after_step_0_still_hears_it(graph, tmp_path):
+    """The replayer says step 0 again every second until its run's plant measures it: its
+    readiness check counts nodes, not runs (another graph on the domain satisfies it), and
+    the plant's volatile reader never hears a step said before it started. Without that the
+    season below would wait for step_timeout_s, an hour."""
+    bag_path = tmp_path / 'late.mcap'
+    run = f'run_id:={injector.RUN}'
+    graph.start('weather_replayer', 'days:=0.5', 'wait_for_graph:=false',
+                'step_timeout_s:=3600.0', run)
+    graph.start('metrics_recorder', f'bag_path:={bag_path}', run)
+    time.sleep(3.0)   # step 0 is said before the plant and the controller exist
+    graph.start('plant_sim', run)
+    graph.start('nmpc_controller', 'model:=rule', run)
+    assert graph.wait('weather_replayer', timeout=120) == 0, graph.log('weather_replayer')
+    graph.stop()
+    assert 'no measurement of step 0 yet: publishing it again' in graph.log('weather_replayer')
+    bag = read_bag(bag_path)
+    assert bag.trajectory.meta['conflicting_messages'] == 0
+    assert_same_trajectory(bag.trajectory, simulate('rule', 0.5))
+
+
 def test_the_injectors_kinds_each_break_the_contract_their_own_way():
     """The stranger's 18 kinds, decoded offline: each refused with its own reason on every
     input topic, but the foreign step, which is valid (and only foreign to the season); its
