@@ -33,8 +33,9 @@ class BagFormatError(GreenhouseError, ValueError):
 
 
 class BagConflictError(BagFormatError):
-    """Two messages of one topic and step say different things (another sender on the
-    domain, or a node that changed its mind): which one is the run is not the reader's call."""
+    """Two messages of one topic and step of the run say different things (a sender that
+    names the run's identity, or a node that changed its mind; another run's messages are
+    foreign, not conflicts): which one is the run is not the reader's call."""
 
 
 class BagRunError(BagConflictError):
