@@ -21,6 +21,7 @@ from this alone.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 import re
 from typing import Callable, Sequence
@@ -223,13 +224,25 @@ def require_run(topic: Topic, sample: Sample, run_id: str) -> Sample:
     return sample
 
 
+@functools.cache
+def _plausible_range(topic: Topic) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(low, high) of each field of `topic` (PLAUSIBLE), once per topic: every receiver checks
+    every message, so this runs some fifteen times a step in the graph."""
+    return (np.array([PLAUSIBLE[name][0] for name in topic.fields]),
+            np.array([PLAUSIBLE[name][1] for name in topic.fields]))
+
+
 def _check_values(topic: Topic, step: int, table: NDArray[np.float64], *,
                   plausible: bool = True) -> None:
     """Refuse a non-finite value, then (if `plausible`) one outside its field's range."""
+    if plausible:
+        low, high = _plausible_range(topic)
+        if ((table >= low) & (table <= high)).all():   # the common case: nothing to name
+            return
+    elif np.isfinite(table).all():
+        return
     _refuse_first(topic, step, table, ~np.isfinite(table), lambda col: 'is not finite')
     if plausible:
-        low = np.array([PLAUSIBLE[name][0] for name in topic.fields])
-        high = np.array([PLAUSIBLE[name][1] for name in topic.fields])
         _refuse_first(topic, step, table, (table < low) | (table > high),
                       lambda col: f'is outside its plausible range [{low[col]:g}, {high[col]:g}]')
 
