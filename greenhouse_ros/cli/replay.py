@@ -7,7 +7,8 @@ import os
 from pathlib import Path
 import sys
 
-from greenhouse_ros.bag import contract, read_bag
+from greenhouse_ros.bag import BagRunError, contract, read_bag
+from greenhouse_ros.bag.reader import bag_file
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,8 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     # A clear error for a foreign or cut-off file, before any publishing; a bag with
-    # conflicting messages is replayed as recorded, conflicts and all.
-    path = read_bag(args.bag, on_conflict='first').path
+    # conflicting messages, or with several runs' messages, is replayed as recorded.
+    try:
+        bag = read_bag(args.bag, on_conflict='first')
+        path, run = bag.path, bag.trajectory.meta['run_id']
+    except BagRunError:   # read through: a file of the contract, of more than one run
+        path, run = bag_file(args.bag), None
     if args.rate <= 0:
         raise ValueError(f'rate={args.rate!r}: must be > 0')
     if args.domain_id is not None:
@@ -37,5 +42,8 @@ def main(args: argparse.Namespace) -> int:
     count = run_with_node(lambda: BagPlayer(path, rate_steps_per_s=args.rate,
                                             wait_s=args.wait_s, skip_topics=skip),
                           lambda node: node.play())
-    print(f'replayed {count} messages from {args.bag}', file=sys.stderr)
+    # The messages name the run that recorded them: a live node takes them only with its id.
+    whose = (f' of run {run} (a live node takes them with run_id:={run})' if run
+             else '' if run == '' else ' of several runs')
+    print(f'replayed {count} messages{whose} from {args.bag}', file=sys.stderr)
     return 0

@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from greenhouse_ros.bag import BagFormatError, contract, read_bag
+from greenhouse_ros.bag import BagFormatError, BagRunError, BagWriter, contract, read_bag
 from greenhouse_ros.bag.contract import ForeignMessageError
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
 from greenhouse_ros.diagnostics import Level
 from greenhouse_ros.errors import ContractError
-from greenhouse_ros.nodes._messages import fault_kind
+from greenhouse_ros.nodes import _qos
+from greenhouse_ros.nodes._messages import fault_kind, to_msg
 from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_controller, make_weather
 
@@ -288,24 +289,51 @@ def test_real_time_mode_keeps_the_last_control_when_the_controller_is_late(graph
 
 
 def test_replay_feeds_a_live_recorder_the_same_run(graph, tmp_path):
+    """The replayed messages name the run that recorded them: a live recorder of that run
+    takes them (replay says which)."""
     original = tmp_path / 'original' / 'run.mcap'
-    graph.start('metrics_recorder', f'bag_path:={original}', 'controller:=rule')
-    graph.start('plant_sim')
-    graph.start('nmpc_controller', 'model:=rule')
-    graph.start('weather_replayer', 'days:=0.5')
+    run = f'run_id:={injector.RUN}'
+    graph.start('metrics_recorder', f'bag_path:={original}', 'controller:=rule', run)
+    graph.start('plant_sim', run)
+    graph.start('nmpc_controller', 'model:=rule', run)
+    graph.start('weather_replayer', 'days:=0.5', run)
     assert graph.wait('weather_replayer', timeout=120) == 0
     graph.stop()
     copy = tmp_path / 'replayed' / 'run.mcap'
-    graph.start('recorder2', f'bag_path:={copy}', executable_name='metrics_recorder')
+    graph.start('recorder2', f'bag_path:={copy}', run, executable_name='metrics_recorder')
     replay = subprocess.run([executable('greenhouse-ros'), 'replay', str(original),
                              '--skip-metrics', '--wait-s', '3'], env=graph.env,
                             capture_output=True, text=True, timeout=120)
     assert replay.returncode == 0, replay.stderr
+    assert f'of run {injector.RUN} (a live node takes them with {run})' in replay.stderr
     time.sleep(1.0)
     graph.stop()
     a, b = read_bag(original), read_bag(copy)
     assert_same_trajectory(b.trajectory, a.trajectory)
     assert b.counts['/greenhouse/metrics'] > 0   # the live recorder scored the replay
+
+
+def test_replay_plays_a_bag_of_several_runs_as_recorded(ros_env, tmp_path):
+    """Scoring such a bag needs --run; replaying it does not: every message goes out."""
+    from rclpy.serialization import serialize_message
+    path = tmp_path / 'runs' / 'run.mcap'
+    writer = BagWriter(path, metadata={'controller': 'rule'})   # names no run
+    topics = (contract.WEATHER, contract.MEASUREMENT)
+    for topic in topics:
+        writer.add_topic(topic.name, contract.FLOAT64_MULTI_ARRAY, _qos.OFFERED)
+    values = {contract.WEATHER: [0.0, 7e-4, 5.0, 5e-3], contract.MEASUREMENT: [3.5, 500, 15, 80]}
+    for run_id in ('ra', 'rb'):
+        for k in range(3):
+            for topic in topics:
+                writer.write(topic.name, serialize_message(to_msg(topic, k, values[topic],
+                                                                  run_id)), k * 900 * 10 ** 9)
+    writer.close()
+    with pytest.raises(BagRunError):
+        read_bag(path)
+    replay = subprocess.run([executable('greenhouse-ros'), 'replay', str(path), '--wait-s', '0'],
+                            env=ros_env, capture_output=True, text=True, timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    assert 'replayed 12 messages of several runs' in replay.stderr
 
 
 @pytest.mark.parametrize('node, param, message', [
