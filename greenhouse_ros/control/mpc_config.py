@@ -12,6 +12,7 @@ from greenhouse_ros.control.constraints import BoundTightening, InputLimits, Out
 from greenhouse_ros.errors import require
 
 SOLVERS = ('ipopt', 'rti')
+DRY_WEIGHT_OBJECTIVES = ('sum', 'terminal')
 RTI_METHODS = ('sqpmethod', 'direct')
 HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
 
@@ -89,6 +90,10 @@ class MPCConfig:
     """Direct real-time iteration: evaluate the NLP's functions as compiled C
     (`control/codegen.py`: built once per model and setting, about 2 minutes for GRU24, then
     cached; its step then takes 0.78-0.92 of the VM's here), or in CasADi's VM."""
+    dry_weight_objective: str = 'sum'
+    """'sum': the paper's, q_y times dry weight at every stage of the horizon; 'terminal':
+    q_y (N + 1) / 2 times dry weight at its end only (the same weight as the sum for a crop
+    growing at a steady rate, but no reward for growth the plan only brings forward)."""
     move_weight: float = 0.0
     """Quadratic penalty on the plan's input moves (each divided by u_max), in units of the
     normalised objective: smoother plans (a network's optimum can zigzag the inputs). 0: the
@@ -116,6 +121,8 @@ class MPCConfig:
                 'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
         require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')
         require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
+        require(self.dry_weight_objective in DRY_WEIGHT_OBJECTIVES, 'dry_weight_objective',
+                self.dry_weight_objective, f'one of {DRY_WEIGHT_OBJECTIVES}')
         require(self.rti_method in RTI_METHODS, 'rti_method', self.rti_method,
                 f'one of {RTI_METHODS}')
         require(not (self.solver == 'rti' and self.rti_method == 'direct'

@@ -107,7 +107,10 @@ class EconomicOCP:
             defects = []
 
         scale = n * float(np.dot(c.q_u, self.u_max)) or 1.0
-        cost = ca.sum2(-c.q_y * (y[0, :] - y1_now) + ca.DM(c.q_u).T @ u)
+        if c.dry_weight_objective == 'sum':
+            cost = ca.sum2(-c.q_y * (y[0, :] - y1_now) + ca.DM(c.q_u).T @ u)
+        else:   # the end of the horizon, weighted as the sum weighs steady growth
+            cost = -c.q_y * (n + 1) / 2 * (y[0, -1] - y1_now) + ca.sum2(ca.DM(c.q_u).T @ u)
         penalty = c.slack_linear * ca.sum1(ca.sum2(s)) + c.slack_quadratic * ca.sumsqr(s)
         soft = ca.vertcat(*[sense * y[row, :] / rng - s[i, :]
                             for i, (_, row, sense, rng) in enumerate(SOFT_ROWS)])

@@ -223,3 +223,28 @@ def test_every_configuration_names_a_back_end_and_one_can_be_plugged_in():
     u, status = mpc.act(Measurement(0, y, np.zeros(3)), forecast)
     assert not status.ok and status.reason == nlp_solvers.RTI_NO_STEP
     assert status.fallback == 'hold' and np.array_equal(u, np.zeros(3))
+
+
+@pytest.mark.parametrize('objective', ['sum', 'terminal'])
+def test_the_dry_weight_objective_is_the_sum_or_the_weighted_end(objective):
+    """f of the OCP by hand: the paper's sum over the stages, or (N + 1) / 2 times the end."""
+    import casadi as ca
+
+    from greenhouse_ros.control.ocp import EconomicOCP, NS
+    n = 4
+    config = MPCConfig(horizon=n, shooting='single', dry_weight_objective=objective)
+    ocp = EconomicOCP(VanHentenPrediction(), config)
+    z0 = np.asarray(X0, dtype=float)
+    w = np.full((3, n), 0.5)
+    d = WEATHER.forecast(0, n)
+    y1_now = VanHentenPlant().output(X0)[0]
+    x = np.r_[w.T.ravel(), np.zeros(NS * n)]
+    p = np.r_[z0, d.ravel(), y1_now]
+    f = float(ca.Function('f', [ocp.x, ocp.p], [ocp.f])(x, p))
+    u = w * ocp.u_max[:, None]
+    _, y = ocp.rollout(z0, u, d.T)
+    y1 = np.asarray(y)[0]
+    growth = np.sum(y1 - y1_now) if objective == 'sum' else (n + 1) / 2 * (y1[-1] - y1_now)
+    costs = np.dot(config.q_u, u.sum(axis=1))
+    scale = n * float(np.dot(config.q_u, ocp.u_max))
+    assert f == pytest.approx((-config.q_y * growth + costs) / scale, rel=1e-12)
