@@ -112,7 +112,8 @@ BY_NAME = {t.name: t for t in TOPICS}
 
 RUN_LABEL_PREFIX = 'run:'
 RUN_ID_PATTERN = re.compile(r'[0-9A-Za-z_-]{1,64}')
-"""A run identity: 1-64 letters, digits, '_' or '-' (`greenhouse-ros run` draws 16 hex digits)."""
+"""A run identity: 1-64 letters, digits, '_' or '-' (`greenhouse-ros run` draws 'r' and 16 hex
+digits)."""
 
 
 RUN_ID_KEY = 'run_id'
