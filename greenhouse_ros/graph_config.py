@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, fields
 from datetime import datetime
 from typing import Any
 
-from greenhouse_ros.bag.contract import RUN_ID_PATTERN
+from greenhouse_ros.bag.contract import is_run_id, RUN_ID_RULE
 from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.plant.plant import X0
@@ -34,7 +34,8 @@ def parse_start(value: str) -> datetime | None:
         raise ConfigError(f'start={value!r}: expected YYYY-MM-DD') from None
 
 
-def _check_ranges(config: Any) -> None:
+def _check_fields(config: Any) -> None:
+    """Every field with a `range` inside it, and the run identity well-formed."""
     for f in fields(config):
         bounds = f.metadata.get('range')
         if bounds is not None:
@@ -42,8 +43,7 @@ def _check_ranges(config: Any) -> None:
             require(bounds[0] <= value <= bounds[1], f.name, value,
                     f'must be in [{bounds[0]}, {bounds[1]}]')
     run_id = getattr(config, 'run_id', '')
-    require(not run_id or bool(RUN_ID_PATTERN.fullmatch(run_id)), 'run_id', run_id,
-            "'' or 1-64 letters, digits, _ or -")
+    require(not run_id or is_run_id(run_id), 'run_id', run_id, f"'' or {RUN_ID_RULE}")
 
 
 def _run_id() -> Any:
@@ -73,7 +73,7 @@ class WeatherReplayerConfig:
     run_id: str = _run_id()
 
     def __post_init__(self) -> None:
-        _check_ranges(self)
+        _check_fields(self)
         parse_start(self.start)
 
 
@@ -87,7 +87,7 @@ class PlantSimConfig:
     run_id: str = _run_id()
 
     def __post_init__(self) -> None:
-        _check_ranges(self)
+        _check_fields(self)
         require(len(self.initial_state) == 4, 'initial_state', self.initial_state,
                 'four values')
 
@@ -108,7 +108,7 @@ class NMPCControllerConfig:
     run_id: str = _run_id()
 
     def __post_init__(self) -> None:
-        _check_ranges(self)
+        _check_fields(self)
         require(self.model in MODELS, 'model', self.model, f'one of {", ".join(MODELS)}')
         require(self.backend in NETWORK_BACKENDS, 'backend', self.backend,
                 f'one of {", ".join(NETWORK_BACKENDS)}')
@@ -136,5 +136,5 @@ class MetricsRecorderConfig:
     run_id: str = _run_id()
 
     def __post_init__(self) -> None:
-        _check_ranges(self)
+        _check_fields(self)
         parse_start(self.start)

@@ -120,10 +120,18 @@ RUN_ID_KEY = 'run_id'
 """Key of the run identity among a /diagnostics status' values (a node of a run adds it)."""
 
 
+RUN_ID_RULE = '1-64 letters, digits, _ or -'
+
+
+def is_run_id(text: str) -> bool:
+    """Whether `text` is a run identity (RUN_ID_PATTERN)."""
+    return RUN_ID_PATTERN.fullmatch(text) is not None
+
+
 def check_run_id(run_id: str, field: str = 'run_id') -> str:
     """`run_id` itself if it is '' (no run) or a valid identity, else ContractError."""
-    if run_id and not RUN_ID_PATTERN.fullmatch(run_id):
-        raise ContractError(f'{field}={run_id!r}: expected 1-64 letters, digits, _ or -')
+    if run_id and not is_run_id(run_id):
+        raise ContractError(f'{field}={run_id!r}: expected {RUN_ID_RULE}')
     return run_id
 
 
@@ -209,7 +217,7 @@ def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
 def _run_of(topic: Topic, dim: Dimension) -> str:
     label, size, stride = dim
     run_id = label[len(RUN_LABEL_PREFIX):] if label.startswith(RUN_LABEL_PREFIX) else ''
-    if not RUN_ID_PATTERN.fullmatch(run_id) or size != 1 or stride != 1:
+    if not is_run_id(run_id) or size != 1 or stride != 1:
         raise ContractError(f'{topic.name}: third dimension ({label[:80]!r}, {size}, {stride}) '
                             f"is not a run identity ('{RUN_LABEL_PREFIX}<id>', 1, 1)")
     return run_id

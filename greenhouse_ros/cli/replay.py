@@ -43,7 +43,9 @@ def main(args: argparse.Namespace) -> int:
                                             wait_s=args.wait_s, skip_topics=skip),
                           lambda node: node.play())
     # The messages name the run that recorded them: a live node takes them only with its id.
-    whose = (f' of run {run} (a live node takes them with run_id:={run})' if run
-             else '' if run == '' else ' of several runs')
+    if run is None:
+        whose = ' of several runs'
+    else:
+        whose = f' of run {run} (a live node takes them with run_id:={run})' if run else ''
     print(f'replayed {count} messages{whose} from {args.bag}', file=sys.stderr)
     return 0

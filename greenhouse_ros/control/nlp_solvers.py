@@ -76,12 +76,6 @@ class NLPSolver:
     """A real-time iteration: a step that does not move is no solution (RTI_NO_STEP), and a
     cold start iterates further (COLD_RTI_CALLS)."""
 
-    def __call__(self, **arguments: Any) -> Any:
-        return self.function(**arguments)
-
-    def stats(self) -> dict[str, Any]:
-        return dict(self.function.stats())
-
     def get_function(self, name: str) -> ca.Function:
         return self.function.get_function(name)
 
