@@ -10,9 +10,9 @@ planned bounds (the scores keep the SPEC's), and
 tighten_temp=FIRST:LAST, tighten_rh=FIRST:LAST, tighten_temp_high=FIRST:LAST,
 tighten_co2=FIRST:LAST and tighten_profile=sqrt|linear for the margins along the horizon
 (BoundTightening: Tmin, RH max, Tmax, CO2 max), e.g. 'move_weight=10' or
-'tighten_temp=0:0,tighten_rh=0:0' (no back-off). Prints one line of
-scores per setting, with the fallback share (a failed solve, e.g. a real-time iteration that
-took no step, counts there) and the upper-bound violations. The README's back-off and
+'tighten_temp=0:0,tighten_rh=0:0' (no back-off). Prints one line of scores per setting, with
+the fallback share (a failed solve, e.g. a real-time iteration that took no step, counts
+there), the upper-bound violations and the median and p95 solve time. The README's back-off and
 move_weight tables come from it.
 """
 
@@ -93,7 +93,8 @@ def main() -> None:
               f'CO2 > max {s.co2_high_violation_pct:5.2f} % '
               f'heating {s.heating_kwh_m2:6.2f} kWh m-2 '
               f'DM {s.dry_matter_g_m2:6.2f} g m-2 fallbacks {s.fallback_pct:5.1f} % '
-              f'median {s.solve_time_median_ms:4.0f} ms', flush=True)
+              f'median {s.solve_time_median_ms:4.0f} ms p95 {s.solve_time_p95_ms:4.0f} ms',
+              flush=True)
 
 
 if __name__ == '__main__':
