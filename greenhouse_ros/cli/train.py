@@ -119,6 +119,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     rollout.add_argument('--rollout-output-weights', type=float, nargs=4,
                          default=RolloutConfig.output_weights,
                          metavar=('DW', 'CO2', 'TEMP', 'RH'))
+    rollout.add_argument('--rollout-input-weights', type=float, nargs=3,
+                         default=RolloutConfig.input_weights, metavar=('CO2', 'VENT', 'HEAT'),
+                         help='factor on the response and dry-weight-sum terms of the pairs '
+                              'that step each input (default 1 1 1)')
     rollout.add_argument('--rollout-young-crop-weight', type=float,
                          default=RolloutConfig.young_crop_weight,
                          help='factor on the terms of pairs that start from a young crop (dry '
@@ -225,6 +229,7 @@ def main(args: argparse.Namespace) -> int:
             dw_sum_weight=args.dw_sum_weight, jacobian_weight=args.jacobian_weight,
             level_tolerance=tuple(args.level_tolerance),
             output_weights=tuple(args.rollout_output_weights),
+            input_weights=tuple(args.rollout_input_weights),
             young_crop_weight=args.rollout_young_crop_weight,
             young_crop_below=args.young_crop_below, seed=args.seed,
             device=args.device, threads=args.threads)

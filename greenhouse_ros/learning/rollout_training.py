@@ -83,6 +83,9 @@ class RolloutConfig:
     """Weight of the one-step Jacobian error at each pair's base window (0: off)."""
     output_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Factor on each output's terms (dry weight, CO2, temperature, humidity)."""
+    input_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Factor on the response and dry-weight-sum terms of a pair by the input its branch
+    steps (u_co2, u_vent, u_heat): the pairs that teach what one input is worth."""
     young_crop_weight: float = 1.0
     """Factor on the roll-out, response and dry-weight-sum terms of a pair whose base window
     ends with a young crop (dry weight below `young_crop_below`): a few percent of the data,
@@ -116,6 +119,8 @@ class RolloutConfig:
         require(self.jacobian_weight >= 0, 'jacobian_weight', self.jacobian_weight, '>= 0')
         require(len(self.output_weights) == 4 and all(w > 0 for w in self.output_weights),
                 'output_weights', self.output_weights, 'four values > 0')
+        require(len(self.input_weights) == 3 and all(w > 0 for w in self.input_weights),
+                'input_weights', self.input_weights, 'three values > 0')
         require(self.young_crop_weight > 0, 'young_crop_weight', self.young_crop_weight, '> 0')
         require(self.young_crop_below > 0, 'young_crop_below', self.young_crop_below, '> 0')
         require(len(self.level_tolerance) == 4 and all(v > 0 for v in self.level_tolerance),
@@ -346,13 +351,15 @@ def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tenso
     response = (error / response_scale) ** 2
     young = young_crop_weights(data.dry_weight[batch].to(device), config.young_crop_below,
                                config.young_crop_weight)
-    total = torch.mean((level + config.response_weight * response) * weight
-                       * young[:, None, None])
+    by_input = torch.as_tensor(config.input_weights, dtype=torch.float32,
+                               device=device)[data.inputs[batch].to(device)]
+    total = torch.mean((level + config.response_weight * by_input[:, None, None] * response)
+                       * weight * young[:, None, None])
     if config.dw_sum_weight:
         dw_scale = torch.as_tensor(scales.dw_sum[:, horizon - 1], dtype=torch.float32,
                                    device=device)[data.inputs[batch].to(device)]
         total = total + config.dw_sum_weight * weight[0] * torch.mean(
-            (error[:, :, 0].sum(dim=1) / dw_scale) ** 2 * young)
+            (error[:, :, 0].sum(dim=1) / dw_scale) ** 2 * young * by_input)
     if config.jacobian_weight:
         if data.jacobian is None or scales.jacobian is None:
             raise ValueError('jacobian_weight > 0 needs PairTensors(..., jacobians=True)')

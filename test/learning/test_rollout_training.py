@@ -79,14 +79,16 @@ def test_torch_rollout_is_the_mpcs_rollout_computed_by_hand(episode):
 
 
 def test_the_loss_is_the_three_terms_computed_by_hand(episode):
+    """With a weight per output and per stepped input."""
     predictor = tiny_predictor(episode, seed=1)
     branches = step_responses(episode, StepResponseConfig(count=12, horizon=4, first_row=3),
                               seed=2)
     index = PairIndex(np.array([(0, b) for b in range(len(branches))]))
     data = PairTensors(predictor, [episode], [branches], index, 4)
     config = RolloutConfig(horizons=(4,), response_weight=0.7, dw_sum_weight=0.4,
-                           output_weights=(2.0, 1.0, 0.5, 1.0),
+                           output_weights=(2.0, 1.0, 0.5, 1.0), input_weights=(1.5, 0.5, 2.0),
                            level_tolerance=(0.1, 10.0, 0.3, 1.0))
+    assert len(set(branches.input.tolist())) == 3   # every input's weight is used
     scales = loss_scales(data, 4, predictor, config)
     with torch.no_grad():
         got = float(pair_losses(predictor.model, data, torch.arange(len(data)), 4, scales,
@@ -119,10 +121,11 @@ def test_the_loss_is_the_three_terms_computed_by_hand(episode):
                  + ((trajectories['branch'] - truth_branch) / tolerance) ** 2) / 2
         response = (((trajectories['branch'] - trajectories['base'])
                      - (truth_branch - truth_base)) / scales.response[branches.input[b]]) ** 2
-        total.append((level + 0.7 * response) * np.array([2.0, 1.0, 0.5, 1.0]))
+        by_input = (1.5, 0.5, 2.0)[branches.input[b]]
+        total.append((level + 0.7 * by_input * response) * np.array([2.0, 1.0, 0.5, 1.0]))
         dw_error = ((trajectories['branch'] - trajectories['base'])
                     - (truth_branch - truth_base))[:, 0].sum()
-        sums.append((dw_error / scales.dw_sum[branches.input[b], -1]) ** 2)
+        sums.append(by_input * (dw_error / scales.dw_sum[branches.input[b], -1]) ** 2)
     expected = float(np.mean(total)) + 0.4 * 2.0 * float(np.mean(sums))
     assert got == pytest.approx(expected, rel=1e-4)
 
@@ -214,6 +217,8 @@ def test_rollout_config_names_the_bad_field():
         RolloutConfig(horizons=(4, 0))
     with pytest.raises(ConfigError, match='response_weight'):
         RolloutConfig(response_weight=-1.0)
+    with pytest.raises(ConfigError, match=r'input_weights=\(1.0, 0.0, 1.0\)'):
+        RolloutConfig(input_weights=(1.0, 0.0, 1.0))
     with pytest.raises(ConfigError, match='size'):
         StepResponseConfig(size=(0.5, 0.1))
 
