@@ -104,3 +104,21 @@ def test_the_default_lstm_has_the_plants_derivative_where_the_roll_out_lstm_has_
         assert default['older_rows_effect'][c] < 0.5 * old['older_rows_effect'][c], (
             c, default, old)
         assert default['last_row_error'][c] < old['last_row_error'][c], (c, default, old)
+
+
+def test_the_dry_weight_sum_gru_answers_co2_by_day_where_the_default_does_not():
+    """`gru_dw_sum` (the default's recipe with the dry-weight-sum term six times heavier;
+    models/MODEL_CARD.md): dry weight's answer to CO2 by day within 30 % of van Henten's,
+    where the default errs by more; the climate's signs as right as the default's. Its price
+    (why it is not the default): dry weight's answer to heating at night, within 30 % for the
+    default, is 33-38 % off; held here within 50 %."""
+    from greenhouse_ros.learning.acceptance import gates_markdown, response_gates
+    gates = {name: {g.what: g for g in response_gates(load_checkpoint(MODELS / name), 'gru')}
+             for name in ('gru_dw_sum', DEFAULTS['gru'])}
+    table = gates_markdown({name: list(g.values()) for name, g in gates.items()})
+    dw_sum, default = gates['gru_dw_sum'], gates[DEFAULTS['gru']]
+    assert dw_sum['dw_co2_day_3h (reported)'].value < 0.3 < default[
+        'dw_co2_day_3h (reported)'].value, table
+    assert all(g.passed for what, g in dw_sum.items() if 'sign' in what), table
+    for key in ('dw_heat_night_3h', 'dw_heat_night_6h'):
+        assert default[key].passed and dw_sum[key].value < 0.5, table
