@@ -1,5 +1,7 @@
 """The shipped predictors: the paper's architecture, and better than persistence on new data."""
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -8,6 +10,14 @@ from greenhouse_ros.learning.default_models import (default_checkpoint, DEFAULTS
                                                     MODELS)
 from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
 from greenhouse_ros.learning.train import windows
+
+
+@functools.cache
+def shipped_response_gates(name: str, arch: str) -> tuple:
+    """The response gates of shipped checkpoint `name` (about 10 s each), once per session:
+    three tests read the GRU default's."""
+    from greenhouse_ros.learning.acceptance import response_gates
+    return tuple(response_gates(load_checkpoint(MODELS / name), arch))
 
 
 @pytest.fixture(scope='module')
@@ -48,8 +58,8 @@ def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch)
     CO2 dosing right in sign at every benchmark state, dry weight's answer to heating at night
     within 30 % of van Henten's, and the signs of at least 80 % of all checks. Dry weight's
     answer to CO2 by day is not held here: it is not right yet (README)."""
-    from greenhouse_ros.learning.acceptance import all_passed, gates_markdown, response_gates
-    gates = response_gates(load_default(arch), arch)
+    from greenhouse_ros.learning.acceptance import all_passed, gates_markdown
+    gates = list(shipped_response_gates(DEFAULTS[arch], arch))
     assert len(gates) == 2 * 3 + 2 + 1 + 1
     assert all_passed(gates), gates_markdown({arch: gates})
 
@@ -72,7 +82,7 @@ def test_the_derivative_trained_grus_have_the_plants_derivative_where_roll_outs_
     without the young crop's weight) errs by less than half of that on every input, last row
     and older rows; the default, which keeps the young crop one step ahead, by less than half
     through the older rows and less on the last row. Both answer CO2 by day far better."""
-    from greenhouse_ros.learning.acceptance import gates_markdown, response_gates
+    from greenhouse_ros.learning.acceptance import gates_markdown
     old = _dry_weight_derivative(ROLLOUT_ONLY, unseen_episode)
     jacobian = _dry_weight_derivative(MODELS / 'gru_jacobian', unseen_episode)
     default = _dry_weight_derivative(default_checkpoint('gru'), unseen_episode)
@@ -86,7 +96,7 @@ def test_the_derivative_trained_grus_have_the_plants_derivative_where_roll_outs_
         predictor = load_checkpoint(MODELS / name)
         assert parameter_count(predictor.model) == parameter_count(
             load_checkpoint(ROLLOUT_ONLY).model)
-        gates = {g.what: g for g in response_gates(predictor, 'gru')}
+        gates = {g.what: g for g in shipped_response_gates(name, 'gru')}
         assert all(g.passed for g in gates.values()), gates_markdown({name: list(gates.values())})
         # The roll-out-only GRU: 1.46.
         assert gates['dw_co2_day_3h (reported)'].value < 0.6, (name, gates)
@@ -112,8 +122,8 @@ def test_the_dry_weight_sum_gru_answers_co2_by_day_where_the_default_does_not():
     where the default errs by more; the climate's signs as right as the default's. Its price
     (why it is not the default): dry weight's answer to heating at night, within 30 % for the
     default, is 33-38 % off; held here within 50 %."""
-    from greenhouse_ros.learning.acceptance import gates_markdown, response_gates
-    gates = {name: {g.what: g for g in response_gates(load_checkpoint(MODELS / name), 'gru')}
+    from greenhouse_ros.learning.acceptance import gates_markdown
+    gates = {name: {g.what: g for g in shipped_response_gates(name, 'gru')}
              for name in ('gru_dw_sum', DEFAULTS['gru'])}
     table = gates_markdown({name: list(g.values()) for name, g in gates.items()})
     dw_sum, default = gates['gru_dw_sum'], gates[DEFAULTS['gru']]
