@@ -5,9 +5,9 @@ For each checkpoint (default: the shipped GRU and LSTM), one step ahead on two r
 shipped model saw (two days of the van Henten MPC on the embedded synthetic weather from its
 planting, and two days under an outdoor CO2 that varies as measured): each output's RMSE over
 persistence's against the limit that `test/learning/test_default_models.py` holds the default
-to; then the input-response gates (signs of the climate's answers, dry weight's answer to
-heating at night, all signs; about 30 s per model). A failed gate is marked ✗; a gate marked
-"(reported)" holds nothing. Exit status 1 when any model fails a gate.
+to; then the input-response gates (signs of the climate's answers, dry weight's answers to
+heating at night and to CO2 by day, all signs; about 30 s per model). A failed gate is marked
+✗; a gate marked "(reported)" holds nothing. Exit status 1 when any model fails a gate.
 """
 
 from __future__ import annotations
