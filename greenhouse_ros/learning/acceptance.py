@@ -90,11 +90,12 @@ def response_gates(predictor: Predictor, arch: str) -> list[Gate]:
     state and horizon, the signs of at least 80 % of all checks, dry weight's answer to CO2 by
     day within 30 % of van Henten's over 3 h (the issue's limit: the phantom growth the
     optimiser bought) and to heating at night within 40 % over 3 h and 6 h. The issue asks 30 %
-    on heating at night too; the GRUs trained to meet both (MODEL_CARD, "`gru_dw_sum`") keep
-    56-58 % of MPC24's gain over the thermostat in closed loop where the default keeps 71 %,
+    on heating at night too; the GRUs trained to meet both (MODEL_CARD, "`gru_input_weighted`")
+    keep 56-58 % of MPC24's gain over the thermostat in closed loop, the default 75-77 %,
     so the default is held to the looser limit and the README says that target is unmet.
-    Dry weight's answer to CO2 by day over 6 h is reported, not held (no shipped model is
-    within 60 %)."""
+    Reported, not held: dry weight's answer to CO2 by day over 6 h (no shipped model is within
+    60 %), and the error of what a step of ventilation by day is worth to the MPC's objective,
+    over the step's cost (the largest of every shipped GRU's step values)."""
     from greenhouse_ros.learning.neural_prediction import NeuralPrediction
     from greenhouse_ros.learning.response import response_report, RESPONSE_HORIZONS
     report = response_report(NeuralPrediction(predictor), arch)
@@ -109,6 +110,8 @@ def response_gates(predictor: Predictor, arch: str) -> list[Gate]:
               for key in ('dw_heat_night_3h', 'dw_heat_night_6h')]
     gates.append(Gate('response', 'dw_co2_day_6h (reported)', errors['dw_co2_day_6h'],
                       float('inf')))
+    gates.append(Gate('response', 'u_vent by day: value error / cost (reported)',
+                      report.values('day')['u_vent']['error_over_cost'], float('inf')))
     return gates
 
 

@@ -60,8 +60,8 @@ def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch)
     heating at night within 40 % (the issue's 30 % is unmet: README)."""
     from greenhouse_ros.learning.acceptance import all_passed, gates_markdown
     gates = list(shipped_response_gates(DEFAULTS[arch], arch))
-    assert [g.limit for g in gates[-4:]] == pytest.approx([0.3, 0.4, 0.4, float('inf')])
-    assert len(gates) == 2 * 3 + 1 + 1 + 2 + 1
+    assert [g.limit for g in gates[-5:]] == pytest.approx([0.3, 0.4, 0.4] + [float('inf')] * 2)
+    assert len(gates) == 2 * 3 + 1 + 1 + 2 + 2
     assert all_passed(gates), gates_markdown({arch: gates})
 
 
@@ -83,9 +83,10 @@ def test_the_derivative_trained_grus_have_the_plants_derivative_where_roll_outs_
     without the young crop's weight) errs by less than half of that on every input, last row
     and older rows; `gru_jacobian_young`, which keeps the young crop one step ahead, by less
     than half through the older rows and less on the last row. The default (that recipe with
-    the dry-weight sum weighted 60) gives some of it back to the roll-out's dry-weight sum
-    (heating through the older rows 23 against 18; the roll-out-only GRU 39) and still errs
-    less than the roll-out-only GRU everywhere. All answer CO2 by day far better."""
+    the dry-weight sum weighted 60 and ventilation's pairs x5) gives some of it back to the
+    roll-out's responses (heating through the older rows 26 against 18; the roll-out-only GRU
+    39) and still errs less than the roll-out-only GRU everywhere. All answer CO2 by day far
+    better."""
     from greenhouse_ros.learning.acceptance import gates_markdown
     old = _dry_weight_derivative(ROLLOUT_ONLY, unseen_episode)
     jacobian = _dry_weight_derivative(MODELS / 'gru_jacobian', unseen_episode)
@@ -124,11 +125,12 @@ def test_the_default_lstm_has_the_plants_derivative_where_the_roll_out_lstm_has_
 
 
 def test_the_gru_default_answers_co2_by_day_where_the_default_before_did_not():
-    """The GRU default, `gru_dw_sum` (the recipe of the default before, `gru_jacobian_young`,
-    with the dry-weight-sum term six times heavier; models/MODEL_CARD.md): dry weight's answer
-    to CO2 by day within 30 % of van Henten's, where the one before erred by more, and the
-    climate's signs as right. Its price: dry weight's answer to heating at night, within the
-    issue's 30 % for the one before, is 33-38 % off (held within 40 % by the default's gate)."""
+    """The GRU default, `gru_input_weighted` (the recipe of the default before,
+    `gru_jacobian_young`, with the dry-weight-sum term six times heavier and the pairs that step
+    ventilation x5, CO2 x2; models/MODEL_CARD.md): dry weight's answer to CO2 by day within 30 %
+    of van Henten's, where the one before erred by more, and the climate's signs as right. Its
+    price: dry weight's answer to heating at night, within the issue's 30 % for the one before,
+    is 37-40 % off (held within 40 % by the default's gate)."""
     from greenhouse_ros.learning.acceptance import gates_markdown
     gates = {name: {g.what: g for g in shipped_response_gates(name, 'gru')}
              for name in (DEFAULTS['gru'], 'gru_jacobian_young')}
@@ -138,3 +140,17 @@ def test_the_gru_default_answers_co2_by_day_where_the_default_before_did_not():
     assert all(g.passed for what, g in before.items() if 'sign' in what), table
     for key in ('dw_heat_night_3h', 'dw_heat_night_6h'):
         assert before[key].value < 0.3 and default[key].value < 0.4, table
+
+
+def test_weighting_ventilations_pairs_brings_its_value_by_day_closer():
+    """What a step of ventilation by day is worth to the MPC's objective over 6 h is the
+    largest error of the GRUs trained without input weights (`gru_dw_sum`: 9.4 times the
+    step's cost). The default, the same recipe with ventilation's pairs x5 (and CO2's x2), errs
+    less there, and keeps dry weight's answer to CO2 by day within the 30 % gate."""
+    from greenhouse_ros.learning.acceptance import gates_markdown
+    gates = {name: {g.what: g for g in shipped_response_gates(name, 'gru')}
+             for name in (DEFAULTS['gru'], 'gru_dw_sum')}
+    table = gates_markdown({name: list(g.values()) for name, g in gates.items()})
+    key = 'u_vent by day: value error / cost (reported)'
+    assert gates[DEFAULTS['gru']][key].value < gates['gru_dw_sum'][key].value, table
+    assert gates[DEFAULTS['gru']]['dw_co2_day_3h'].passed, table
