@@ -91,7 +91,7 @@ def response_gates(predictor: Predictor, arch: str) -> list[Gate]:
     day within 30 % of van Henten's over 3 h (the issue's limit: the phantom growth the
     optimiser bought) and to heating at night within 40 % over 3 h and 6 h. The issue asks 30 %
     on heating at night too; the GRUs trained to meet both (MODEL_CARD, "`gru_input_weighted`")
-    keep 56-58 % of MPC24's gain over the thermostat in closed loop, the default 75-77 %,
+    keep 56-58 % of MPC24's gain over the thermostat in closed loop, the default 75-78 %,
     so the default is held to the looser limit and the README says that target is unmet.
     Reported, not held: dry weight's answer to CO2 by day over 6 h (no shipped model is within
     60 %), and the error of what a step of ventilation by day is worth to the MPC's objective,
