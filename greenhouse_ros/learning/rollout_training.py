@@ -351,13 +351,13 @@ def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tenso
     response = (error / response_scale) ** 2
     young = young_crop_weights(data.dry_weight[batch].to(device), config.young_crop_below,
                                config.young_crop_weight)
-    by_input = torch.as_tensor(config.input_weights, dtype=torch.float32,
-                               device=device)[data.inputs[batch].to(device)]
+    stepped = data.inputs[batch].to(device)   # the input each pair's branch steps
+    by_input = torch.as_tensor(config.input_weights, dtype=torch.float32, device=device)[stepped]
     total = torch.mean((level + config.response_weight * by_input[:, None, None] * response)
                        * weight * young[:, None, None])
     if config.dw_sum_weight:
         dw_scale = torch.as_tensor(scales.dw_sum[:, horizon - 1], dtype=torch.float32,
-                                   device=device)[data.inputs[batch].to(device)]
+                                   device=device)[stepped]
         total = total + config.dw_sum_weight * weight[0] * torch.mean(
             (error[:, :, 0].sum(dim=1) / dw_scale) ** 2 * young * by_input)
     if config.jacobian_weight:
