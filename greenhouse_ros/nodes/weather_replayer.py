@@ -31,9 +31,12 @@ _GRAPH = ((contract.MEASUREMENT.name, 1, 3), (contract.CONTROL.name, 1, 2),
 # Readers our own writers must have matched (DDS matching, not only graph discovery).
 _MATCHED = ((contract.WEATHER.name, 2), (contract.FORECAST.name, 2))
 STARTUP_REPEAT_S = 1.0
-"""Lock-step: step 0 is said again this often [s] until this run's plant has measured it.
-The readiness check counts nodes, not runs (another graph on the domain satisfies it), and the
-plant's reader is volatile, so a plant that starts after step 0 was said never hears it."""
+"""Lock-step: step 0 is said again this often [s] until this run's plant applies a control for
+it. The readiness check counts nodes, not runs (another graph on the domain satisfies it), and
+the readers are volatile, so a plant that starts after step 0 was said never hears it, and a
+controller whose readers match after the plant measured step 0 never hears that measurement
+(the plant says it again when step 0 is said again; the controller answers a repeat with the
+same control)."""
 
 
 class WeatherReplayer(Node):
@@ -105,9 +108,10 @@ class WeatherReplayer(Node):
         if c.real_time_factor > 0:
             if self._step < self.steps:
                 self._publish_step(self._step + 1)
-        elif self._step == 0 and self._measured < 0 and \
+        elif self._step == 0 and \
                 now - self._last_publish > min(STARTUP_REPEAT_S, c.step_timeout_s):
-            self.get_logger().info('no measurement of step 0 yet: publishing it again')
+            missing = 'measurement' if self._measured < 0 else 'applied control'
+            self.get_logger().info(f'no {missing} of step 0 yet: publishing it again')
             self._publish_step(0)
         elif now - self._last_publish > c.step_timeout_s:
             # A message was lost (or the loop is slower than the timeout): say it again.
