@@ -50,6 +50,10 @@ class EconomicMPC:
         self._plan: NDArray[np.float64] | None = None   # previous inputs, (3, N) [u units]
         self._warm: WarmStart | None = None   # the previous solution, the next start
         self._history: list[tuple[NDArray, NDArray, NDArray]] = []
+        self._last_start: tuple[NDArray, NDArray] | None = None   # (z0, d) of the last step
+        self.output_bias = np.zeros(4)
+        """The filtered one-step prediction error of y [g m-2, ppm, °C, %] (config
+        output_correction; zero while it is off)."""
 
     # ---- per step ----
     def act(self, measurement: Measurement,
@@ -66,11 +70,16 @@ class EconomicMPC:
         self._remember(measurement, d_fc[0])
         history = self._history_arrays()
         warning = '; '.join(self.prediction.warnings(history, d_fc))
+        last_start, self._last_start = self._last_start, None   # kept only if z0 is good
         try:
             z0 = np.asarray(self.prediction.initial_condition(history), float)
             if not np.all(np.isfinite(z0)):
                 raise _SolveFailed('non-finite initial condition', 0)
-            arguments = self.ocp.arguments(z0, d_fc, measurement.y, u_prev, night, self._warm)
+            self._correct(last_start, measurement, u_prev)
+            self._last_start = (z0, d_fc[0])
+            arguments = self.ocp.arguments(
+                z0, d_fc, measurement.y, u_prev, night, self._warm,
+                self.output_bias if self.config.output_correction else None)
             solution, reason, iterations = self.solver.solve(arguments,
                                                              cold=self._warm is None)
             x_opt = np.asarray(solution['x'], dtype=float).ravel()
@@ -93,6 +102,20 @@ class EconomicMPC:
         u = self.config.limits.project(self._plan[:, 0], u_prev, bool(night[0]))
         return u, ControlStatus(True, time.perf_counter() - t0, iterations, reason,
                                 warning=warning)
+
+    def _correct(self, last_start: tuple[NDArray, NDArray] | None, measurement: Measurement,
+                 u_prev: NDArray) -> None:
+        """Filter the error of the model's one-step prediction of this measurement, from the
+        last step's (z0, d) and the input applied since, into output_bias (config
+        output_correction)."""
+        gain = self.config.output_correction
+        if not gain or last_start is None:
+            return
+        z_last, d_last = last_start
+        _, y_hat = self.prediction.transition(z_last, u_prev, d_last)
+        error = np.asarray(measurement.y, float) - np.asarray(y_hat, float).ravel()
+        if np.all(np.isfinite(error)):
+            self.output_bias = (1 - gain) * self.output_bias + gain * error
 
     def _remember(self, measurement: Measurement, d_now: NDArray[np.float64]) -> None:
         self._history.append((np.asarray(measurement.y, float),

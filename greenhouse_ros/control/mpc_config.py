@@ -98,6 +98,15 @@ class MPCConfig:
     """Quadratic penalty on the plan's input moves (each divided by u_max), in units of the
     normalised objective: smoother plans (a network's optimum can zigzag the inputs). 0: the
     paper's objective (README, "Solvers", for what it changed)."""
+    output_correction: float = 0.0
+    """Offset-free correction of the soft bounds, 0..1 (0: none). Each step the model's
+    one-step prediction of the measured outputs, from the previous step's initial condition,
+    the input applied and the weather, is compared with the measurement; the error is
+    filtered, b <- (1 - gain) b + gain (y(k) - y_hat(k|k-1)), and every stage's soft bounds
+    on CO2, temperature and RH move by -b (an output-disturbance model held constant over the
+    horizon, as in DMC): a model that under-predicts humidity in the weather at hand plans
+    that much further inside the RH maximum. Off in NEURAL_MPC: with the shipped GRU it
+    changed EPI by 0.1 % and humidity violations either way (README, "Offset-free")."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',
@@ -121,6 +130,8 @@ class MPCConfig:
                 'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
         require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')
         require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
+        require(0 <= self.output_correction <= 1, 'output_correction', self.output_correction,
+                'in [0, 1]')
         require(self.dry_weight_objective in DRY_WEIGHT_OBJECTIVES, 'dry_weight_objective',
                 self.dry_weight_objective, f'one of {DRY_WEIGHT_OBJECTIVES}')
         require(self.rti_method in RTI_METHODS, 'rti_method', self.rti_method,

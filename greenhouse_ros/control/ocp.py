@@ -214,10 +214,13 @@ class EconomicOCP:
 
     # ---- each step's numbers ----
     def arguments(self, z0: NDArray, d_fc: NDArray, y_now: NDArray, u_prev: NDArray,
-                  night: NDArray, warm: WarmStart | None) -> dict[str, NDArray]:
+                  night: NDArray, warm: WarmStart | None,
+                  output_bias: NDArray | None = None) -> dict[str, NDArray]:
         """The solver's arguments for one step (x0, p, lbx, ubx, lbg, ubg, and the shifted
         multipliers of `warm`): z0 the model's initial condition, d_fc the forecast (N, 4),
-        y_now the measured outputs, u_prev the applied input, night (N,) by the forecast."""
+        y_now the measured outputs, u_prev the applied input, night (N,) by the forecast,
+        output_bias (4,) the estimated error of the predicted outputs (config
+        output_correction), which moves every soft bound by its negative."""
         c, n = self.config, self.config.horizon
         rate = c.limits.rate_fraction
         w_prev = u_prev / self.u_max
@@ -238,6 +241,9 @@ class EconomicOCP:
                   'temp_low': tmin + m['temp_low'], 'temp_high': tmax - m['temp_high'],
                   'rh_low': np.full(n, c.bounds.rh_min_pct),
                   'rh_high': c.bounds.rh_max_pct - m['rh_high']}
+        if output_bias is not None:   # plan y_hat + b inside the bounds: y_hat inside bounds - b
+            for name, row, _, _ in SOFT_ROWS:
+                limits[name] = limits[name] - output_bias[row]
         soft_high = np.array([sense * limits[name] / rng for name, _, sense, rng in SOFT_ROWS])
         lbg = np.r_[move_low.T.ravel(), np.zeros(nz_total), np.full(NS * n, -np.inf)]
         ubg = np.r_[move_high.T.ravel(), np.zeros(nz_total), soft_high.T.ravel()]

@@ -157,7 +157,7 @@ def test_warm_start_needs_fewer_iterations():
     ('horizon', 0), ('horizon', 2.5), ('q_y', -1.0), ('shooting', 'triple'),
     ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0), ('move_weight', -1.0),
     ('qp_feasibility_tolerance', 0.0), ('rti_method', 'fast'), ('generated_code', True),
-    ('mu_init', 0.0), ('warm_start_push', -1.0),
+    ('mu_init', 0.0), ('warm_start_push', -1.0), ('output_correction', 1.5),
 ])
 def test_bad_configuration_names_the_field(field, value):
     with pytest.raises(ConfigError, match=f'{field}={value!r}'):
@@ -248,3 +248,60 @@ def test_the_dry_weight_objective_is_the_sum_or_the_weighted_end(objective):
     costs = np.dot(config.q_u, u.sum(axis=1))
     scale = n * float(np.dot(config.q_u, ocp.u_max))
     assert f == pytest.approx((-config.q_y * growth + costs) / scale, rel=1e-12)
+
+
+class _HumidityLow(VanHentenPrediction):
+    """The plant's model with RH predicted `offset` % too low: a known, constant error."""
+
+    def __init__(self, offset: float):
+        super().__init__()
+        import casadi as ca
+        z, u, d = ca.SX.sym('z', 4), ca.SX.sym('u', 3), ca.SX.sym('d', 4)
+        z_next, y_next = super().transition(z, u, d)
+        self._low = ca.Function('humidity_low', [z, u, d],
+                                [z_next, y_next - ca.DM([0, 0, 0, offset])])
+
+    @property
+    def transition(self):
+        return self._low
+
+
+def test_the_output_correction_of_the_exact_model_stays_zero():
+    mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=8, output_correction=1.0))
+    trajectory = run_closed_loop(mpc, WEATHER, steps=12, forecast_steps=8)
+    assert all(trajectory.ok[:-1])
+    assert np.abs(mpc.output_bias).max() < 1e-8, mpc.output_bias
+
+
+def test_the_output_correction_learns_a_constant_error_and_plans_as_the_moved_bound_does():
+    """A model 2 % RH low: gain 0.5 halves the unlearned error each step; once learned, its
+    plan from a humid night is the exact model's, where uncorrected it plans as the exact
+    model would with an RH maximum 2 % higher."""
+    offset, humid = 2.0, np.array([0.05, 1e-3, 10.2, 0.0095])
+    corrected = EconomicMPC(_HumidityLow(offset), MPCConfig(horizon=12, output_correction=0.5))
+    plant = VanHentenPlant()
+    u, x = np.array([0.0, 0.5, 60.0]), humid
+    for k in range(12):   # the corrector learns from the plant's answers
+        u, status = corrected.act(Measurement(k, plant.output(x), u), WEATHER.forecast(k, 12))
+        assert status.ok, status.reason
+        np.testing.assert_allclose(corrected.output_bias[3], offset * (1 - 0.5 ** k),
+                                   atol=1e-9)
+        x, _ = plant.step(x, u, WEATHER.d[k])
+    np.testing.assert_allclose(corrected.output_bias[:3], 0.0, atol=1e-9)
+    corrected.reset()   # a new season forgets the error ...
+    assert not corrected.output_bias.any()
+    corrected.output_bias[3] = offset   # ... here set as if exactly learned, to compare plans
+    measurement = Measurement(0, plant.output(humid), np.array([0.0, 0.5, 60.0]))
+    forecast = WEATHER.forecast(0, 12)
+    plans = []
+    for mpc in (corrected, EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=12)),
+                EconomicMPC(_HumidityLow(offset), MPCConfig(horizon=12)),
+                EconomicMPC(VanHentenPrediction(),
+                            MPCConfig(horizon=12, bounds=OutputBounds(rh_max_pct=87.0)))):
+        mpc._last_start = None   # a plan from this start, with the bias as it is
+        _, status = mpc.act(measurement, forecast)
+        assert status.ok, status.reason
+        plans.append(mpc._plan.copy())
+    np.testing.assert_allclose(plans[0], plans[1], atol=1e-4)   # to IPOPT's tolerance
+    np.testing.assert_allclose(plans[2], plans[3], atol=1e-4)
+    assert np.abs(plans[0] - plans[2]).max() > 1.0   # and the correction does change the plan
