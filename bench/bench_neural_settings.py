@@ -9,7 +9,8 @@ MPCConfig fields, plus night_low, day_low, night_high, day_high, co2_max and rh_
 planned bounds (the scores keep the SPEC's), and
 tighten_temp=FIRST:LAST, tighten_rh=FIRST:LAST, tighten_temp_high=FIRST:LAST,
 tighten_co2=FIRST:LAST and tighten_profile=sqrt|linear for the margins along the horizon
-(BoundTightening: Tmin, RH max, Tmax, CO2 max), e.g. 'move_weight=10' or
+(BoundTightening: Tmin, RH max, Tmax, CO2 max), tighten_temp_high_night=0|1 (the Tmax margin
+at night too), e.g. 'move_weight=10' or
 'tighten_temp=0:0,tighten_rh=0:0' (no back-off). Prints one line of scores per setting, with
 the fallback share (a failed solve, e.g. a real-time iteration that took no step, counts
 there), the upper-bound violations and the median and p95 solve time. The README's back-off and
@@ -26,7 +27,8 @@ from greenhouse_ros.scores import score
 from greenhouse_ros.wiring import make_controller, NEURAL_MPC
 
 BOUND_KEYS = ('night_low', 'day_low', 'night_high', 'day_high', 'co2_max', 'rh_max',
-              'tighten_temp', 'tighten_rh', 'tighten_temp_high', 'tighten_co2', 'tighten_profile')
+              'tighten_temp', 'tighten_rh', 'tighten_temp_high', 'tighten_co2', 'tighten_profile',
+              'tighten_temp_high_night')
 
 
 def config_from(setting: str) -> MPCConfig:
@@ -53,7 +55,9 @@ def config_from(setting: str) -> MPCConfig:
                          rh_pct=first_last('tighten_rh', t.rh_pct),
                          temp_high_c=first_last('tighten_temp_high', t.temp_high_c),
                          co2_ppm=first_last('tighten_co2', t.co2_ppm),
-                         profile=pairs.pop('tighten_profile', t.profile))
+                         profile=pairs.pop('tighten_profile', t.profile),
+                         temp_high_at_night=bool(int(pairs.pop('tighten_temp_high_night',
+                                                               t.temp_high_at_night))))
     types = {f.name: type(getattr(NEURAL_MPC, f.name)) for f in fields(MPCConfig)}
     unknown = sorted(set(pairs) - set(types))
     if unknown:

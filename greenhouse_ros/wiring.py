@@ -47,9 +47,12 @@ NEURAL_MPC = MPCConfig(
     # CO2 maximum by day, and its small errors put the house just over them (the default GRU:
     # 2.5-6.7 % of the steps too hot, 9.6-11.3 % above 1000 ppm on the 40-day scenarios);
     # 0.2 °C and 15 ppm inside them take that to 0-4.4 % and 0.2-1.0 % for 0.5 % of EPI (a
-    # margin growing from 0.1 °C / 10 ppm put more steps over them).
+    # margin growing from 0.1 °C / 10 ppm put more steps over them). By day only: at night
+    # the MPC meets Tmax only on a warm night, and there the margin cost humid air (GRU24 on
+    # the unseen bleiswijk-autumn: RH above 85 % on 3.88 % of the steps with it at night, 2.66 %
+    # without; MPC24 2.32 %; the same EPI on the other 40-day scenarios; README, "Back-off").
     tightening=BoundTightening(temp_c=(0.15, 0.5), rh_pct=(0.5, 1.0), temp_high_c=(0.2, 0.2),
-                               co2_ppm=(15.0, 15.0)))
+                               co2_ppm=(15.0, 15.0), temp_high_at_night=False))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
 
 

@@ -121,7 +121,10 @@ def test_settings_bench_reads_margins_along_the_horizon():
     assert config.bounds == settings.NEURAL_MPC.bounds   # the scored bounds are untouched
     none = settings.config_from('tighten_temp=0:0,tighten_rh=0:0,tighten_temp_high=0:0,'
                                 'tighten_co2=0:0,move_weight=10')
-    assert none.tightening == BoundTightening() and none.move_weight == 10.0
+    assert none.tightening == BoundTightening(temp_high_at_night=False)
+    assert none.move_weight == 10.0
+    assert not settings.NEURAL_MPC.tightening.temp_high_at_night   # the Tmax margin by day
+    assert settings.config_from('tighten_temp_high_night=1').tightening.temp_high_at_night
     upper = settings.config_from('day_high=19.5,night_high=14.5,co2_max=980')
     assert upper.bounds.day_temp_c == (15.0, 19.5) and upper.bounds.night_temp_c == (10.0, 14.5)
     assert upper.bounds.co2_max_ppm == 980.0 and upper.tightening == settings.NEURAL_MPC.tightening

@@ -113,6 +113,10 @@ class BoundTightening:
     """(stage 1, stage N): lowering of the temperature maximum, day and night [°C]."""
     co2_ppm: tuple[float, float] = (0.0, 0.0)
     """(stage 1, stage N): lowering of the CO2 maximum [ppm]."""
+    temp_high_at_night: bool = True
+    """Whether `temp_high_c` lowers the night's temperature maximum too (False: by day only).
+    By night warmth buys no growth, so the MPC meets the maximum only on a warm night, where
+    the one way down is venting; there the margin brings in humid air."""
 
     def __post_init__(self) -> None:
         for name in ('temp_c', 'rh_pct', 'temp_high_c', 'co2_ppm'):

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from greenhouse_ros.control.mpc_config import MPCConfig
 from greenhouse_ros.control.prediction import PredictionModel
+from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
 # Soft bounds: (name, output index, sense: +1 upper / -1 lower, normalising range).
 SOFT_ROWS = (
@@ -235,10 +236,13 @@ class EconomicOCP:
         move_low[:, 0] += w_prev
         move_high[:, 0] += w_prev
         # Soft bounds on y(k+1..k+N), day or night by the forecast radiation at that step.
-        tmin, tmax = c.bounds.temperature(np.r_[d_fc[1:, 0], d_fc[-1:, 0]])
+        radiation = np.r_[d_fc[1:, 0], d_fc[-1:, 0]]
+        tmin, tmax = c.bounds.temperature(radiation)
         m = self.margins
+        temp_high = (m['temp_high'] if c.tightening.temp_high_at_night
+                     else np.where(radiation < NIGHT_RADIATION, 0.0, m['temp_high']))
         limits = {'co2_high': c.bounds.co2_max_ppm - m['co2_high'],
-                  'temp_low': tmin + m['temp_low'], 'temp_high': tmax - m['temp_high'],
+                  'temp_low': tmin + m['temp_low'], 'temp_high': tmax - temp_high,
                   'rh_low': np.full(n, c.bounds.rh_min_pct),
                   'rh_high': c.bounds.rh_max_pct - m['rh_high']}
         if output_bias is not None:   # plan y_hat + b inside the bounds: y_hat inside bounds - b

@@ -305,3 +305,25 @@ def test_the_output_correction_learns_a_constant_error_and_plans_as_the_moved_bo
     np.testing.assert_allclose(plans[0], plans[1], atol=1e-4)   # to IPOPT's tolerance
     np.testing.assert_allclose(plans[2], plans[3], atol=1e-4)
     assert np.abs(plans[0] - plans[2]).max() > 1.0   # and the correction does change the plan
+
+
+@pytest.mark.parametrize('at_night', [True, False])
+def test_the_tmax_margin_can_spare_the_night(at_night):
+    """Stage j's planned Tmax is the SPEC's minus the margin, by day always and by night
+    only with temp_high_at_night (by the forecast radiation at y(k+j))."""
+    from greenhouse_ros.control.ocp import EconomicOCP, SOFT_ROWS
+    n = 6
+    tightening = BoundTightening(temp_high_c=(0.3, 0.3), temp_high_at_night=at_night)
+    ocp = EconomicOCP(VanHentenPrediction(), MPCConfig(horizon=n, tightening=tightening))
+    d_fc = WEATHER.forecast(0, n).copy()
+    # radiation of d(k..k+5): y(k+1..k+6) falls in night, night, day, day, night, night
+    d_fc[:, 0] = [0.0, 0.0, 0.0, 200.0, 200.0, 0.0]
+    arguments = ocp.arguments(np.asarray(X0, float), d_fc, VanHentenPlant().output(X0),
+                              np.zeros(3), d_fc[:, 0] < NIGHT_RADIATION, None)
+    offset, rows = ocp.g_blocks['soft']
+    soft = arguments['ubg'][offset:offset + rows * n].reshape(n, rows)
+    row = [name for name, *_ in SOFT_ROWS].index('temp_high')
+    planned_tmax = soft[:, row] * 5.0   # the row's normalising range
+    night_margin = 0.3 if at_night else 0.0
+    np.testing.assert_allclose(planned_tmax, [15 - night_margin, 15 - night_margin, 20 - 0.3,
+                                              20 - 0.3, 15 - night_margin, 15 - night_margin])
