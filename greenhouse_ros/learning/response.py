@@ -210,6 +210,8 @@ class ResponseReport:
     predicted_trajectories: NDArray[np.float64]
     night: NDArray[np.bool_]
     labels: tuple[str, ...]
+    young: NDArray[np.bool_] | None = None
+    """(S,) which states hold the young crop (None: not told)."""
 
     @property
     def true(self) -> NDArray[np.float64]:
@@ -220,11 +222,16 @@ class ResponseReport:
     def predicted(self) -> NDArray[np.float64]:
         return self.predicted_trajectories[:, :, [h - 1 for h in RESPONSE_HORIZONS]]
 
-    def values(self, period: str = 'all') -> dict[str, dict[str, float]]:
-        """Per input, over the states of `period`: the mean value of the step to the MPC's
-        objective for van Henten and the model, the mean absolute error, and that error as a
-        share of the step's own cost (above 1: the model's error outweighs the price)."""
+    def values(self, period: str = 'all', crop: str = 'any') -> dict[str, dict[str, float]]:
+        """Per input, over the states of `period` ('all', 'day', 'night') and `crop` ('any',
+        'young', 'grown'): the mean value of the step to the MPC's objective for van Henten
+        and the model, the mean absolute error, and that error as a share of the step's own
+        cost (above 1: the model's error outweighs the price)."""
         rows = {'all': np.ones_like(self.night), 'day': ~self.night, 'night': self.night}[period]
+        if crop != 'any':
+            if self.young is None:
+                raise ValueError(f'crop={crop!r}: this report does not tell the crops apart')
+            rows = rows & (self.young if crop == 'young' else ~self.young)
         true = step_values(self.true_trajectories)[rows]
         model = step_values(self.predicted_trajectories)[rows]
         costs = step_costs()
@@ -345,4 +352,5 @@ def response_report(model: PredictionModel, name: str = '') -> ResponseReport:
     return ResponseReport(model=name or model.name, true_trajectories=van_henten_responses(),
                           predicted_trajectories=responses(model, states),
                           night=np.array([s.night for s in states]),
-                          labels=tuple(s.label for s in states))
+                          labels=tuple(s.label for s in states),
+                          young=np.array([s.crop == 'young' for s in states]))

@@ -60,8 +60,8 @@ def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch)
     heating at night within 40 % (the issue's 30 % is unmet: README)."""
     from greenhouse_ros.learning.acceptance import all_passed, gates_markdown
     gates = list(shipped_response_gates(DEFAULTS[arch], arch))
-    assert [g.limit for g in gates[-5:]] == pytest.approx([0.3, 0.4, 0.4] + [float('inf')] * 2)
-    assert len(gates) == 2 * 3 + 1 + 1 + 2 + 2
+    assert [g.limit for g in gates[-7:]] == pytest.approx([0.3, 0.4, 0.4] + [float('inf')] * 4)
+    assert len(gates) == 2 * 3 + 1 + 1 + 2 + 4
     assert all_passed(gates), gates_markdown({arch: gates})
 
 

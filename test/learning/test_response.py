@@ -3,6 +3,7 @@
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from greenhouse_ros.control import VanHentenPrediction
 from greenhouse_ros.learning.response import (ABS_TOLERANCE, benchmark_states, INPUT_STEPS,
@@ -71,3 +72,22 @@ def test_a_wrong_model_is_told_apart():
     assert 'u_heat -> y_dw [g m-2] | 3 h' in report.markdown()
     # What a CO2 step is worth to the MPC differs, by more than the step's own cost.
     assert report.values('day')['u_co2']['error_over_cost'] > 1.0
+
+
+def test_step_values_split_by_crop():
+    """The young and the grown crop's states partition a period: the period's mean value is
+    theirs weighted by their counts; a report that does not know the crops refuses."""
+    wrong = VanHentenPrediction(VanHentenParams(light_use_efficiency=2 * 3.55e-9))
+    report = response_report(wrong, 'wrong')
+    young_day = int(np.sum(report.young & ~report.night))
+    grown_day = int(np.sum(~report.young & ~report.night))
+    assert young_day > 0 and grown_day > 0
+    every, young, grown = (report.values('day', crop) for crop in ('any', 'young', 'grown'))
+    for which in every:
+        assert every[which]['model'] == pytest.approx(
+            (young_day * young[which]['model'] + grown_day * grown[which]['model'])
+            / (young_day + grown_day))
+    # Doubled light use efficiency errs most where the crop grows most: the grown one.
+    assert grown['u_co2']['abs_error'] > young['u_co2']['abs_error'] > 0
+    with pytest.raises(ValueError, match="crop='young'"):
+        replace(report, young=None).values('day', 'young')
