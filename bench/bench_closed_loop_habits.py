@@ -1,13 +1,17 @@
 """What each controller of a Table 5 run does by day and by night: mean inputs and climate.
 
 Usage: python bench/bench_closed_loop_habits.py [--results results/table5] [--days 10]
-       [--scenario synthetic-40 season-40 ...] [--rows mpc24 gru24 ...]
+       [--scenario synthetic-40 season-40 ...] [--rows mpc24 gru24 ...] [--humid]
 Reads OUT/<scenario>/<row>/trajectory.csv of `greenhouse-ros bench table` (nothing is rerun)
 and prints, per scenario, one markdown row per controller and period (day: d_rad >= 10 W m-2)
 over the first --days: mean ventilation [mm s-1], heating [W m-2], CO2 supply [mg m-2 s-1],
 temperature [°C], CO2 [ppm] and RH [%]. Scores say how much a controller loses; this says how:
 a neural MPC that heats and ventilates at once, or doses CO2 that its vents let out, is paying
 for a response its network gets wrong (README, Neural MPC, "What this shows").
+With --humid, a second table per scenario: the steps above the RH maximum (85 %), how many of
+them fall at night, and the house's mean and lowest temperature over those night steps (a
+house held just under the night's Tmax on a humid night is venting humid air in: README,
+"Back-off").
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from greenhouse_ros.closed_loop import Trajectory
+from greenhouse_ros.control import OutputBounds
 from greenhouse_ros.weather import NIGHT_RADIATION
 
 DEFAULT_ROWS = ('oracle', 'mpc24', 'rule', 'gru6', 'gru24', 'lstm6', 'lstm24')
@@ -34,6 +39,31 @@ def habits(trajectory: Trajectory, days: float) -> dict[str, list[float]]:
     night = rad < NIGHT_RADIATION
     return {period: values[mask].mean(axis=0).tolist() if mask.any() else [np.nan] * 6
             for period, mask in (('day', ~night), ('night', night))}
+
+
+def humid_steps(trajectory: Trajectory, days: float) -> tuple[int, int, float, float]:
+    """(steps with y_rh above the RH maximum, of them at night, the mean and the lowest
+    temperature [°C] over those night steps; nan without any) over the first `days`. A step's
+    period is that of the radiation its output follows."""
+    rows = min(trajectory.steps, int(round(days * 86400 / trajectory.step_s)))
+    y, rad = trajectory.y[1:rows + 1], trajectory.d[:rows, 0]
+    above = y[:, 3] > OutputBounds().rh_max_pct
+    night = above & (rad < NIGHT_RADIATION)
+    temps = y[night, 2]
+    return (int(above.sum()), int(night.sum()), float(temps.mean()) if temps.size else np.nan,
+            float(temps.min()) if temps.size else np.nan)
+
+
+def humid_table(results: Path, scenario: str, rows: list[str], days: float) -> str:
+    lines = [f'`{scenario}`, first {days:g} days, steps above the RH maximum:', '',
+             '| controller | steps | at night | temperature then, mean [°C] | lowest [°C] |',
+             '|---|---:|---:|---:|---:|']
+    for row in rows:
+        path = results / scenario / row / 'trajectory.csv'
+        if path.is_file():
+            above, night, mean, low = humid_steps(Trajectory.read_csv(path), days)
+            lines.append(f'| {row} | {above} | {night} | {mean:.2f} | {low:.2f} |')
+    return '\n'.join(lines)
 
 
 def table(results: Path, scenario: str, rows: list[str], days: float) -> str:
@@ -57,12 +87,17 @@ def main() -> None:
     parser.add_argument('--scenario', nargs='+', default=['synthetic-40', 'season-40'])
     parser.add_argument('--rows', nargs='+', default=list(DEFAULT_ROWS))
     parser.add_argument('--days', type=float, default=10.0)
+    parser.add_argument('--humid', action='store_true',
+                        help='also the steps above the RH maximum, by night, and the '
+                             'temperature then')
     args = parser.parse_args()
     for scenario in args.scenario:
         if not (args.results / scenario).is_dir():
             raise SystemExit(f'{args.results / scenario}: no such table; run '
                              f'`greenhouse-ros bench table --scenario {scenario}` first')
         print(table(args.results, scenario, args.rows, args.days) + '\n')
+        if args.humid:
+            print(humid_table(args.results, scenario, args.rows, args.days) + '\n')
 
 
 if __name__ == '__main__':

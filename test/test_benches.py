@@ -110,6 +110,37 @@ def test_habits_bench_means_inputs_and_climate_by_day_and_by_night(tmp_path):
     assert missing.returncode == 1 and 'bench table --scenario paper-week' in missing.stderr
 
 
+def test_habits_bench_counts_the_humid_steps_by_night_and_their_temperature(tmp_path):
+    import numpy as np
+
+    from greenhouse_ros.closed_loop import Trajectory
+    habits_bench = _bench_module('bench_closed_loop_habits')
+    n = 96   # one day; radiation in rows 40-60, so y rows 41-60 follow daylight
+    d = np.zeros((n + 1, 4))
+    d[40:60, 0] = 300.0
+    y = np.column_stack([np.ones(n + 1), np.full(n + 1, 800.0), np.full(n + 1, 14.0),
+                         np.full(n + 1, 80.0)])
+    y[[5, 6, 50], 3] = 86.0    # two humid night steps and one by day
+    y[[5, 6, 50], 2] = [14.5, 14.9, 18.0]
+    y[7, 3] = 85.0             # at the maximum is not above it
+    trajectory = Trajectory(d=d, u=np.zeros((n + 1, 3)), x=np.zeros((n + 1, 4)), y=y,
+                            solve_time_s=np.zeros(n + 1), iterations=np.zeros(n + 1, dtype=int),
+                            status=[''] * (n + 1), ok=np.ones(n + 1, dtype=bool),
+                            clamped=[''] * (n + 1))
+    above, night, mean, low = habits_bench.humid_steps(trajectory, days=1.0)
+    assert (above, night) == (3, 2)
+    assert mean == pytest.approx(14.7) and low == pytest.approx(14.5)
+    folder = tmp_path / 'bleiswijk-autumn' / 'gru24'
+    folder.mkdir(parents=True)
+    trajectory.write_csv(folder / 'trajectory.csv')
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_closed_loop_habits.py'),
+                             '--results', str(tmp_path), '--scenario', 'bleiswijk-autumn',
+                             '--days', '1', '--humid'], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert '| gru24 | 3 | 2 | 14.70 | 14.50 |' in result.stdout
+
+
 def test_settings_bench_reads_margins_along_the_horizon():
     from dataclasses import replace
 

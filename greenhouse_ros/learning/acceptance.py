@@ -96,9 +96,10 @@ def response_gates(predictor: Predictor, arch: str) -> list[Gate]:
     Reported, not held: dry weight's answer to CO2 by day over 6 h (no shipped model is within
     60 %), and the error of what a step of ventilation by day is worth to the MPC's objective,
     over the step's cost (the largest of every shipped GRU's step values), and for the young
-    crop by day the same error for CO2 and ventilation (the default GRU's CO2 error is 1.19
-    times the step's cost on the young crop, 0.15 on the grown one: on `paper-week`, a young
-    crop in January, it doses and vents more than MPC24 for no more growth; README)."""
+    crop by day the same error for CO2 and ventilation (the default GRU's CO2 error there is
+    1.19 times the step's cost, where CO2 by day over every state passes its gate: on
+    `paper-week`, a young crop in January, it doses and vents more than MPC24 for no more
+    growth; README)."""
     from greenhouse_ros.learning.neural_prediction import NeuralPrediction
     from greenhouse_ros.learning.response import response_report, RESPONSE_HORIZONS
     report = response_report(NeuralPrediction(predictor), arch)
