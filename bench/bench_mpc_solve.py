@@ -2,11 +2,13 @@
 
 Usage: python bench/bench_mpc_solve.py [--days 40] [--variants]
 Runs the closed loop on the embedded synthetic default (from 2014-02-09) and prints the
-median / p95 solve time per step; with --variants also single shooting and L-BFGS on the
-first day, with their time ratio to the default measured in the same run.
+median / p95 solve time per step; with --variants also single shooting, L-BFGS and fatrop
+(the stage-wise interior point) on the first day (or --variant-days), with their time ratio
+to the default, iterations, fallbacks and EPI measured in the same run.
 """
 
 import argparse
+from dataclasses import dataclass
 from datetime import datetime
 import time
 
@@ -24,34 +26,58 @@ VARIANTS = {
     'multiple shooting, no SX expansion': MPCConfig(expand=False),
     "IPOPT's own warm start (mu_init 1e-3, push 1e-3)": MPCConfig(mu_init=1e-3,
                                                                   warm_start_push=1e-3),
+    'fatrop, stage-wise (same barrier and push)': MPCConfig(solver='fatrop'),
+    'fatrop, its own barrier and push (1e-1, 1e-2)': MPCConfig(solver='fatrop', mu_init=0.1,
+                                                               warm_start_push=1e-2),
 }
 
 
-def measure(config: MPCConfig, days: float) -> tuple[float, float, float, float]:
+@dataclass(frozen=True)
+class Row:
+    median_ms: float
+    p95_ms: float
+    wall_s: float
+    epi: float
+    iterations: float
+    """Median solver iterations per step."""
+    fallbacks: int
+    """Steps whose solve failed (the previous plan or the held input applied)."""
+
+
+def measure(config: MPCConfig, days: float) -> Row:
     weather = synthetic_weather(start=datetime(2014, 2, 9), days=days)
     t0 = time.perf_counter()
     trajectory = run_closed_loop(EconomicMPC(VanHentenPrediction(), config), weather)
     wall = time.perf_counter() - t0
     times = trajectory.solve_time_s[:-1] * 1e3
-    return float(np.median(times)), float(np.percentile(times, 95)), wall, \
-        score(trajectory).epi_hfl_m2
+    return Row(float(np.median(times)), float(np.percentile(times, 95)), wall,
+               score(trajectory).epi_hfl_m2, float(np.median(trajectory.iterations[:-1])),
+               int(np.sum(~trajectory.ok[:-1])))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--days', type=float, default=40.0)
     parser.add_argument('--variants', action='store_true')
+    parser.add_argument('--variant-days', type=float, default=1.0,
+                        help='days of each variant (default: the first day)')
     args = parser.parse_args()
-    median, p95, wall, epi = measure(MPCConfig(), args.days)
-    print(f'MPC24 on {args.days:g} synthetic days: median {median:.1f} ms, p95 {p95:.1f} ms '
-          f'per solve, {wall:.1f} s wall, EPI {epi:.3f} Hfl m-2')
+    row = measure(MPCConfig(), args.days)
+    print(f'MPC24 on {args.days:g} synthetic days: median {row.median_ms:.1f} ms, p95 '
+          f'{row.p95_ms:.1f} ms per solve, {row.wall_s:.1f} s wall, EPI {row.epi:.3f} Hfl m-2, '
+          f'{row.fallbacks} fallbacks')
     if args.variants:
-        rows = {name: measure(config, 1.0) for name, config in VARIANTS.items()}
-        base = rows[next(iter(VARIANTS))][0]
-        print('\n| variant (1 day) | median [ms] | p95 [ms] | ratio to default | EPI |')
-        print('|---|---:|---:|---:|---:|')
-        for name, (m, p, _, e) in rows.items():
-            print(f'| {name} | {m:.1f} | {p:.1f} | {m / base:.2f} | {e:.3f} |')
+        rows = {}
+        for name, config in VARIANTS.items():
+            rows[name] = measure(config, args.variant_days)
+            print(f'{name}: done', flush=True)
+        base = rows[next(iter(VARIANTS))].median_ms
+        print(f'\n| variant ({args.variant_days:g} days) | median [ms] | p95 [ms] | ratio to '
+              'default | iterations (median) | fallbacks | EPI |')
+        print('|---|---:|---:|---:|---:|---:|---:|')
+        for name, r in rows.items():
+            print(f'| {name} | {r.median_ms:.1f} | {r.p95_ms:.1f} | {r.median_ms / base:.2f} | '
+                  f'{r.iterations:g} | {r.fallbacks} | {r.epi:.4f} |')
 
 
 if __name__ == '__main__':

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from greenhouse_ros.control.constraints import BoundTightening, InputLimits, OutputBounds
 from greenhouse_ros.errors import require
 
-SOLVERS = ('ipopt', 'rti')
+SOLVERS = ('ipopt', 'rti', 'fatrop')
 DRY_WEIGHT_OBJECTIVES = ('sum', 'terminal')
 RTI_METHODS = ('sqpmethod', 'direct')
 HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
@@ -61,8 +61,11 @@ class MPCConfig:
     Hessian alone, plus `regularization`: no second derivatives of the model, which for a
     network are most of the cost of an iteration)."""
     solver: str = 'ipopt'
-    """'ipopt' (interior point, solved to `tol`) or 'rti' (real-time iteration:
-    `sqp_iterations` QP steps from the shifted previous solution, by `rti_method`)."""
+    """'ipopt' (interior point, solved to `tol`), 'rti' (real-time iteration:
+    `sqp_iterations` QP steps from the shifted previous solution, by `rti_method`) or
+    'fatrop' (an interior point that factorises stage by stage, on the OCP reordered
+    stage-wise: the van Henten model by multiple shooting, exact Hessian, no move_weight;
+    README, "Solvers")."""
     sqp_iterations: int = 1
     """QP steps per sample of the real-time iteration (more when it starts cold)."""
     line_search_steps: int = 3
@@ -126,6 +129,12 @@ class MPCConfig:
         require(self.solver in SOLVERS, 'solver', self.solver, f'one of {SOLVERS}')
         require(not (self.solver == 'rti' and self.hessian == 'limited-memory'), 'hessian',
                 self.hessian, "'exact' or 'gauss-newton' with solver='rti'")
+        require(not (self.solver == 'fatrop' and self.hessian != 'exact'), 'hessian',
+                self.hessian, "'exact' with solver='fatrop'")
+        require(not (self.solver == 'fatrop' and self.shooting != 'multiple'), 'shooting',
+                self.shooting, "'multiple' with solver='fatrop'")
+        require(not (self.solver == 'fatrop' and self.move_weight), 'move_weight',
+                self.move_weight, "0 with solver='fatrop'")
         require(isinstance(self.sqp_iterations, int) and self.sqp_iterations >= 1,
                 'sqp_iterations', self.sqp_iterations, 'an integer >= 1')
         require(self.regularization >= 0, 'regularization', self.regularization, '>= 0')

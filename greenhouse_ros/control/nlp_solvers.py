@@ -11,6 +11,8 @@ formulation, not as a branch in the MPC.
 - 'rti-sqpmethod': CasADi's sqpmethod for `sqp_iterations` QP steps from the shifted plan.
 - 'rti-direct': the same step by `control/rti.py`, without sqpmethod's second Jacobian per
   iteration, optionally as compiled C (`generated_code`, `control/codegen.py`).
+- 'fatrop': fatrop's interior point on the exact Hessian, a Riccati recursion over the
+  stages of the OCP reordered stage-wise (`control/stage_wise.py`); the van Henten model only.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from greenhouse_ros.control.codegen import compiled
 from greenhouse_ros.control.mpc_config import MPCConfig
 from greenhouse_ros.control.ocp import EconomicOCP
 from greenhouse_ros.control.rti import NLPFunctions, RealTimeIteration
+from greenhouse_ros.control.stage_wise import StageWiseProblem
 
 SUCCESS = ('Solve_Succeeded', 'Solved_To_Acceptable_Level')
 COLD_RTI_CALLS = 10
@@ -168,14 +171,52 @@ def rti_direct(ocp: EconomicOCP, c: MPCConfig) -> NLPSolver:
     return NLPSolver('rti-direct', iteration, RTI_SUCCESS, real_time=True)
 
 
+class StageWiseSolver:
+    """A CasADi nlpsol over the stage-wise problem, called with and answering in the OCP's
+    order; its statistics say 'Solve_Succeeded' when the solver reports success, else
+    'fatrop return flag <flag>'."""
+
+    def __init__(self, problem: StageWiseProblem, solver: ca.Function):
+        self.problem, self.solver = problem, solver
+
+    def __call__(self, **arguments: Any) -> dict[str, Any]:
+        solution = self.solver(**self.problem.arguments(arguments))
+        return self.problem.solution(solution)
+
+    def stats(self) -> dict[str, Any]:
+        stats = dict(self.solver.stats())
+        stats['return_status'] = ('Solve_Succeeded' if stats.get('success') else
+                                  f"fatrop return flag {stats.get('return_status')}")
+        return stats
+
+    def get_function(self, name: str) -> ca.Function:
+        return self.solver.get_function(name)
+
+
+def fatrop(ocp: EconomicOCP, c: MPCConfig) -> NLPSolver:
+    """fatrop on the OCP reordered stage-wise, with IPOPT's warm-start settings: the
+    barrier starts at `mu_init` and the start moves `warm_start_push` into its bounds."""
+    problem = StageWiseProblem(ocp)
+    s = problem.structure
+    options: dict[str, Any] = {
+        'print_time': False, 'error_on_fail': False, 'expand': c.expand,
+        'structure_detection': 'manual', 'N': s.horizon, 'nx': s.nx, 'nu': s.nu, 'ng': s.ng,
+        'fatrop': {'print_level': 0, 'tolerance': c.tol, 'max_iter': c.max_iter,
+                   'mu_init': c.mu_init, 'bound_push': c.warm_start_push,
+                   'bound_frac': c.warm_start_push}}
+    solver = ca.nlpsol('economic_mpc', 'fatrop', problem.nlp, options)
+    return NLPSolver('fatrop', StageWiseSolver(problem, solver), SUCCESS, real_time=False)
+
+
 BACKENDS: dict[str, Callable[[EconomicOCP, MPCConfig], NLPSolver]] = {
-    'ipopt': ipopt, 'rti-sqpmethod': rti_sqpmethod, 'rti-direct': rti_direct}
+    'ipopt': ipopt, 'rti-sqpmethod': rti_sqpmethod, 'rti-direct': rti_direct,
+    'fatrop': fatrop}
 """Builders by back-end name (`backend_name(config)`)."""
 
 
 def backend_name(c: MPCConfig) -> str:
     """The back-end an MPCConfig asks for: its `solver`, and for 'rti' its `rti_method`."""
-    return 'ipopt' if c.solver == 'ipopt' else f'rti-{c.rti_method}'
+    return f'rti-{c.rti_method}' if c.solver == 'rti' else c.solver
 
 
 def make_solver(ocp: EconomicOCP) -> NLPSolver:

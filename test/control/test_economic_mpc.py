@@ -8,6 +8,7 @@ import pytest
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import (BoundTightening, EconomicMPC, Measurement, MPCConfig,
                                     OutputBounds, VanHentenPrediction)
+from greenhouse_ros.control.mpc_config import RTI_METHODS, SOLVERS
 from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.plant import VanHentenPlant, X0
 from greenhouse_ros.weather import NIGHT_RADIATION, synthetic_weather
@@ -188,9 +189,10 @@ def test_every_configuration_names_a_back_end_and_one_can_be_plugged_in():
     builder, and a builder from outside drives the same MPC (here IPOPT with its calls
     counted, and a real-time iteration that never moves, which must fall back)."""
     from greenhouse_ros.control import nlp_solvers
-    names = {nlp_solvers.backend_name(MPCConfig(solver=solver, rti_method=method,
-                                                hessian='gauss-newton'))
-             for solver in ('ipopt', 'rti') for method in ('sqpmethod', 'direct')}
+    names = {nlp_solvers.backend_name(MPCConfig(
+                 solver=solver, rti_method=method,
+                 hessian='exact' if solver == 'fatrop' else 'gauss-newton'))
+             for solver in SOLVERS for method in RTI_METHODS}
     assert names == set(nlp_solvers.BACKENDS)
     calls = []
 

@@ -271,3 +271,9 @@ def test_a_controllers_identity_names_the_settings_it_is_built_from():
         mpc.config)
     assert controller_identity('gru', horizon=SHORT)['settings'] != controller_identity(
         'gru', horizon=SHORT, mpc_config=custom)['settings']
+
+
+def test_fatrop_refuses_a_network_model():
+    """A network's window spans the horizon's stages, so no stage-wise order exists."""
+    with pytest.raises(ValueError, match="model 'gru'.*window spans 4 stages"):
+        EconomicMPC(NeuralPrediction(load_default('gru')), MPCConfig(horizon=4, solver='fatrop'))
