@@ -1,10 +1,11 @@
 """Solve time of the van Henten economic MPC, and its variants measured side by side.
 
-Usage: python bench/bench_mpc_solve.py [--days 40] [--variants]
+Usage: python bench/bench_mpc_solve.py [--days 40] [--generated-code] [--variants]
 Runs the closed loop on the embedded synthetic default (from 2014-02-09) and prints the
-median / p95 solve time per step; with --variants also single shooting, L-BFGS and fatrop
-(the stage-wise interior point) on the first day (or --variant-days), with their time ratio
-to the default, iterations, fallbacks and EPI measured in the same run.
+median / p95 solve time per step; with --variants also generated C, single shooting, L-BFGS
+and fatrop (the stage-wise interior point) on the first day (or --variant-days), with their
+time ratio to the default, iterations, fallbacks and EPI measured in the same run (the C
+build, about a minute the first time, is cached and not in the solve times).
 """
 
 import argparse
@@ -21,6 +22,7 @@ from greenhouse_ros.weather import synthetic_weather
 
 VARIANTS = {
     'multiple shooting, exact Hessian (default)': MPCConfig(),
+    "the default, IPOPT's derivatives as compiled C": MPCConfig(generated_code=True),
     'single shooting, exact Hessian': MPCConfig(shooting='single'),
     'multiple shooting, L-BFGS': MPCConfig(hessian='limited-memory'),
     'multiple shooting, no SX expansion': MPCConfig(expand=False),
@@ -61,9 +63,12 @@ def main() -> None:
     parser.add_argument('--variants', action='store_true')
     parser.add_argument('--variant-days', type=float, default=1.0,
                         help='days of each variant (default: the first day)')
+    parser.add_argument('--generated-code', action='store_true',
+                        help="the season's run with IPOPT's derivatives as compiled C")
     args = parser.parse_args()
-    row = measure(MPCConfig(), args.days)
-    print(f'MPC24 on {args.days:g} synthetic days: median {row.median_ms:.1f} ms, p95 '
+    row = measure(MPCConfig(generated_code=args.generated_code), args.days)
+    code = ', compiled derivatives' if args.generated_code else ''
+    print(f'MPC24{code} on {args.days:g} synthetic days: median {row.median_ms:.1f} ms, p95 '
           f'{row.p95_ms:.1f} ms per solve, {row.wall_s:.1f} s wall, EPI {row.epi:.3f} Hfl m-2, '
           f'{row.fallbacks} fallbacks')
     if args.variants:

@@ -90,9 +90,11 @@ class MPCConfig:
     """Real-time iteration: 'sqpmethod' (CasADi's) or 'direct' (`control/rti.py`: the same
     Gauss-Newton step and line search without sqpmethod's second Jacobian per iteration)."""
     generated_code: bool = False
-    """Direct real-time iteration: evaluate the NLP's functions as compiled C
-    (`control/codegen.py`: built once per model and setting, about 2 minutes for GRU24, then
-    cached; its step then takes 0.78-0.92 of the VM's here), or in CasADi's VM."""
+    """Evaluate the NLP's functions as compiled C (`control/codegen.py`: built once per model
+    and setting, then cached), or in CasADi's VM. Direct real-time iteration: about 2
+    minutes' build for GRU24, its step then 0.78-0.92 of the VM's here; IPOPT (its gradient,
+    constraint Jacobian and Hessian): about a minute for MPC24, its solve then about 0.75 of
+    the VM's (README, "Generated code for IPOPT")."""
     dry_weight_objective: str = 'sum'
     """'sum': the paper's, q_y times dry weight at every stage of the horizon; 'terminal':
     q_y (N + 1) / 2 times dry weight at its end only (the same weight as the sum for a crop
@@ -148,10 +150,10 @@ class MPCConfig:
         require(not (self.solver == 'rti' and self.rti_method == 'direct'
                      and self.hessian != 'gauss-newton'),
                 'hessian', self.hessian, "'gauss-newton' with rti_method='direct'")
-        require(not self.generated_code or (self.solver == 'rti'
-                                            and self.rti_method == 'direct'),
+        require(not self.generated_code or self.solver == 'ipopt'
+                or (self.solver == 'rti' and self.rti_method == 'direct'),
                 'generated_code', self.generated_code,
-                "only with solver='rti' and rti_method='direct'")
+                "only with solver='ipopt', or solver='rti' and rti_method='direct'")
         # HiGHS refuses feasibility tolerances outside [1e-10, inf).
         require(self.qp_feasibility_tolerance >= 1e-10, 'qp_feasibility_tolerance',
                 self.qp_feasibility_tolerance, '>= 1e-10')

@@ -7,7 +7,8 @@ must move, and iterates further from a cold start). The MPC (`control/economic_m
 calls `solve` and `refusal`; a new solver enters as a builder in BACKENDS, beside one
 formulation, not as a branch in the MPC.
 
-- 'ipopt': interior point on the exact Hessian (or L-BFGS, or Gauss-Newton), solved to `tol`.
+- 'ipopt': interior point on the exact Hessian (or L-BFGS, or Gauss-Newton), solved to `tol`;
+  its derivatives optionally as compiled C (`generated_code`).
 - 'rti-sqpmethod': CasADi's sqpmethod for `sqp_iterations` QP steps from the shifted plan.
 - 'rti-direct': the same step by `control/rti.py`, without sqpmethod's second Jacobian per
   iteration, optionally as compiled C (`generated_code`, `control/codegen.py`).
@@ -123,8 +124,33 @@ def _base_options(ocp: EconomicOCP, wanted: tuple[str, ...]) -> dict[str, Any]:
     return options
 
 
+def _compiled_ipopt_functions(ocp: EconomicOCP) -> dict[str, ca.Function]:
+    """IPOPT's derivative functions (gradient, constraint Jacobian and, unless L-BFGS, the
+    upper triangle of the Lagrangian's Hessian) as compiled C (`control/codegen.py`): for
+    MPC24 they are two fifths of a solve in the VM (README, "Generated code for IPOPT")."""
+    x, p, f, g = ocp.x, ocp.p, ocp.f, ocp.g
+    functions = {
+        'grad_f': ocp.derivatives.get('grad_f') or ca.Function(
+            'nlp_grad_f', [x, p], [f, ca.gradient(f, x)], ['x', 'p'], ['f', 'grad_f_x']),
+        'jac_g': ocp.derivatives.get('jac_g') or ca.Function(
+            'nlp_jac_g', [x, p], [g, ca.jacobian(g, x)], ['x', 'p'], ['g', 'jac_g_x'])}
+    if ocp.config.hessian == 'gauss-newton':
+        functions['hess_lag'] = ocp.gauss_newton_hessian(upper_triangle=True)
+    elif ocp.config.hessian == 'exact':
+        lam_f, lam_g = ca.MX.sym('lam_f'), ca.MX.sym('lam_g', g.numel())
+        hessian, _ = ca.hessian(lam_f * f + ca.dot(lam_g, g), x)
+        functions['hess_lag'] = ca.Function(
+            'nlp_hess_l', [x, p, lam_f, lam_g], [ca.triu(hessian)],
+            ['x', 'p', 'lam_f', 'lam_g'], ['triu_hess_gamma_x_x'])
+    if ocp.config.expand:
+        functions = {key: function.expand() for key, function in functions.items()}
+    return {key: compiled(function) for key, function in functions.items()}
+
+
 def ipopt(ocp: EconomicOCP, c: MPCConfig) -> NLPSolver:
     options = _base_options(ocp, ('jac_g', 'grad_f'))
+    if c.generated_code:
+        options.update(_compiled_ipopt_functions(ocp))
     options.update({
         'ipopt.print_level': 0, 'ipopt.sb': 'yes',
         'ipopt.tol': c.tol, 'ipopt.acceptable_tol': max(1e-4, 10 * c.tol),

@@ -72,3 +72,23 @@ def test_the_mpc_with_generated_code_takes_the_vms_steps():
             weather, steps=8, forecast_steps=4) for code in (False, True)]
     assert np.all(runs[1].ok[:-1])
     np.testing.assert_allclose(runs[0].u[:-1], runs[1].u[:-1], atol=1e-9)
+
+
+@needs_compiler
+@pytest.mark.slow   # two C builds of about 8 s each
+@pytest.mark.parametrize('hessian', ['exact', 'limited-memory'])
+def test_ipopt_with_generated_code_takes_the_vms_steps(hessian, cache):
+    """IPOPT on compiled derivatives (built into the cache, L-BFGS without a Hessian): the
+    same closed loop as in the VM (MPC8 over 8 steps)."""
+    from greenhouse_ros.closed_loop import run_closed_loop
+    from greenhouse_ros.control import EconomicMPC, MPCConfig, VanHentenPrediction
+    from greenhouse_ros.wiring import make_weather
+    weather = make_weather('synthetic', days=0.25)
+    runs = [run_closed_loop(EconomicMPC(VanHentenPrediction(), MPCConfig(
+                horizon=8, hessian=hessian, generated_code=code)),
+            weather, steps=8, forecast_steps=8) for code in (False, True)]
+    assert np.all(runs[0].ok[:-1]) and np.all(runs[1].ok[:-1])
+    np.testing.assert_allclose(runs[0].u[:-1], runs[1].u[:-1], atol=1e-9)
+    built = sorted(path.name.split('-')[0] for path in cache.glob('*.so'))
+    assert built == (['nlp_grad_f', 'nlp_hess_l', 'nlp_jac_g'] if hessian == 'exact'
+                     else ['nlp_grad_f', 'nlp_jac_g'])

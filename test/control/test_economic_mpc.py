@@ -157,7 +157,7 @@ def test_warm_start_needs_fewer_iterations():
 @pytest.mark.parametrize('field, value', [
     ('horizon', 0), ('horizon', 2.5), ('q_y', -1.0), ('shooting', 'triple'),
     ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0), ('move_weight', -1.0),
-    ('qp_feasibility_tolerance', 0.0), ('rti_method', 'fast'), ('generated_code', True),
+    ('qp_feasibility_tolerance', 0.0), ('rti_method', 'fast'),
     ('mu_init', 0.0), ('warm_start_push', -1.0), ('output_correction', 1.5),
 ])
 def test_bad_configuration_names_the_field(field, value):
@@ -176,6 +176,12 @@ def test_bad_configuration_names_the_field(field, value):
 def test_a_margin_as_wide_as_its_band_is_refused(tightening, message):
     with pytest.raises(ConfigError, match=message):
         MPCConfig(tightening=tightening)
+
+
+@pytest.mark.parametrize('solver', ['rti', 'fatrop'])
+def test_generated_code_is_refused_where_no_back_end_compiles(solver):
+    with pytest.raises(ConfigError, match='generated_code=True'):
+        MPCConfig(solver=solver, generated_code=True)   # sqpmethod, fatrop: their own
 
 
 def test_the_direct_real_time_iteration_needs_the_gauss_newton_hessian():
