@@ -77,7 +77,8 @@ def main() -> None:
             rows[name] = measure(config, args.variant_days)
             print(f'{name}: done', flush=True)
         base = rows[next(iter(VARIANTS))].median_ms
-        print(f'\n| variant ({args.variant_days:g} days) | median [ms] | p95 [ms] | ratio to '
+        days = f"{args.variant_days:g} day{'' if args.variant_days == 1 else 's'}"
+        print(f'\n| variant ({days}) | median [ms] | p95 [ms] | ratio to '
               'default | iterations (median) | fallbacks | EPI |')
         print('|---|---:|---:|---:|---:|---:|---:|')
         for name, r in rows.items():

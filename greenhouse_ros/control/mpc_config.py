@@ -93,7 +93,7 @@ class MPCConfig:
     """Evaluate the NLP's functions as compiled C (`control/codegen.py`: built once per model
     and setting, then cached), or in CasADi's VM. Direct real-time iteration: about 2
     minutes' build for GRU24, its step then 0.78-0.92 of the VM's here; IPOPT (its gradient,
-    constraint Jacobian and Hessian): about a minute for MPC24, its solve then about 0.75 of
+    constraint Jacobian and Hessian): about a minute for MPC24, its solve then 0.63-0.68 of
     the VM's (README, "Generated code for IPOPT")."""
     dry_weight_objective: str = 'sum'
     """'sum': the paper's, q_y times dry weight at every stage of the horizon; 'terminal':
