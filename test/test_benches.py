@@ -46,6 +46,25 @@ def test_profile_bench_runs_and_prints_one_table_per_controller():
     assert '| **step** |' in result.stdout and '| nlp_hess_l |' in result.stdout
 
 
+def test_solve_bench_counts_fallbacks_and_prints_each_variant_beside_the_default(
+        monkeypatch, capsys):
+    from greenhouse_ros.control import MPCConfig
+    solve = _bench_module('bench_mpc_solve')
+    failing = solve.measure(MPCConfig(horizon=6, max_iter=0), 0.05)
+    assert failing.fallbacks == 5   # every one of the 5 controlled steps
+    monkeypatch.setattr(solve, 'VARIANTS', {
+        'ipopt': MPCConfig(horizon=6), 'fatrop': MPCConfig(horizon=6, solver='fatrop')})
+    monkeypatch.setattr(sys, 'argv', ['bench_mpc_solve.py', '--days', '0.05', '--variants',
+                                      '--variant-days', '0.05'])
+    solve.main()
+    out = capsys.readouterr().out
+    assert 'MPC24 on 0.05 synthetic days: median' in out and '0 fallbacks' in out
+    rows = {line.split(' | ')[0].strip('| '): line.split(' | ')
+            for line in out.splitlines() if line.startswith('| ') and '---' not in line}
+    assert set(rows) == {'variant (0.05 days)', 'ipopt', 'fatrop'}
+    assert rows['ipopt'][3] == '1.00' and float(rows['ipopt'][4]) >= 1
+
+
 @pytest.mark.ros
 def test_soak_bench_samples_every_node_and_compares_the_loops():
     result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '3',
