@@ -136,24 +136,24 @@ class StageWiseProblem:
         ubx[self._kept] = np.asarray(arguments['ubx'], float)[source]
         x0[self._previous] = x0[self._previous_source]
         lbg_old, ubg_old = (np.asarray(arguments[key], float) for key in ('lbg', 'ubg'))
-        new = self._row_source >= 0
-        rows = self._row_source[new]
+        mapped = self._row_source >= 0   # the rest (w(k+j) carried) are equalities to 0
+        rows = self._row_source[mapped]
         lbg, ubg = np.zeros(self._row_source.size), np.zeros(self._row_source.size)
-        sign = self._row_sign[new]
+        sign = self._row_sign[mapped]
         low, high = lbg_old[rows], ubg_old[rows]
-        lbg[new] = np.where(sign > 0, low, -high)
-        ubg[new] = np.where(sign > 0, high, -low)
+        lbg[mapped] = np.where(sign > 0, low, -high)
+        ubg[mapped] = np.where(sign > 0, high, -low)
         return {'x0': x0, 'p': np.asarray(arguments['p'], float), 'lbx': lbx, 'ubx': ubx,
                 'lbg': lbg, 'ubg': ubg}
 
     def solution(self, solution: dict[str, Any]) -> dict[str, Any]:
-        """A stage-wise solution -> the OCP's order (x, lam_x, lam_g, f, g); the multipliers
+        """A stage-wise solution -> the OCP's order (x, lam_x, lam_g, f); the multipliers
         of the previous-input states and their gap rows have no place there and are
         dropped."""
         x, lam_x = (np.asarray(solution[key], float).ravel() for key in ('x', 'lam_x'))
         lam_g_new = np.asarray(solution['lam_g'], float).ravel()
         lam_g = np.zeros(self._ocp_rows)
-        new = self._row_source >= 0
-        lam_g[self._row_source[new]] = self._row_sign[new] * lam_g_new[new]
+        mapped = self._row_source >= 0
+        lam_g[self._row_source[mapped]] = self._row_sign[mapped] * lam_g_new[mapped]
         return {'x': x[self._position], 'lam_x': lam_x[self._position], 'lam_g': lam_g,
                 'f': solution['f']}
