@@ -66,6 +66,17 @@ def test_solve_bench_counts_fallbacks_and_prints_each_variant_beside_the_default
 
 
 @pytest.mark.ros
+def test_latency_bench_times_round_trips_between_two_processes():
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_message_latency.py'),
+                             '--round-trips', '50'], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert 'Traceback' not in result.stderr, result.stderr
+    median = float(result.stdout.split('median ')[1].split(' ms')[0])
+    assert result.stdout.startswith('50 round trips') and 0 < median < 1000
+
+
+@pytest.mark.ros
 def test_soak_bench_samples_every_node_and_compares_the_loops():
     result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '3',
                              '--controller', 'rule'], capture_output=True, text=True,
