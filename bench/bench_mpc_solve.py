@@ -4,8 +4,9 @@ Usage: python bench/bench_mpc_solve.py [--days 40] [--generated-code] [--variant
 Runs the closed loop on the embedded synthetic default (from 2014-02-09) and prints the
 median / p95 solve time per step; with --variants also generated C, single shooting, L-BFGS
 and fatrop (the stage-wise interior point) on the first day (or --variant-days), with their
-time ratio to the default, iterations, fallbacks and EPI measured in the same run (the C
-build, about a minute the first time, is cached and not in the solve times).
+time ratio to the default, iterations, fallbacks, EPI and set-up time measured in the same
+run (the C build, about a minute the first time, is cached, counted in the set-up and not in
+the solve times).
 """
 
 import argparse
@@ -44,17 +45,22 @@ class Row:
     """Median solver iterations per step."""
     fallbacks: int
     """Steps whose solve failed (the previous plan or the held input applied)."""
+    setup_s: float
+    """Building the MPC (its NLP, solver and any generated C: a first build, or loaded from
+    the cache)."""
 
 
 def measure(config: MPCConfig, days: float) -> Row:
     weather = synthetic_weather(start=datetime(2014, 2, 9), days=days)
     t0 = time.perf_counter()
-    trajectory = run_closed_loop(EconomicMPC(VanHentenPrediction(), config), weather)
+    mpc = EconomicMPC(VanHentenPrediction(), config)
+    setup = time.perf_counter() - t0
+    trajectory = run_closed_loop(mpc, weather)
     wall = time.perf_counter() - t0
     times = trajectory.solve_time_s[:-1] * 1e3
     return Row(float(np.median(times)), float(np.percentile(times, 95)), wall,
                score(trajectory).epi_hfl_m2, float(np.median(trajectory.iterations[:-1])),
-               int(np.sum(~trajectory.ok[:-1])))
+               int(np.sum(~trajectory.ok[:-1])), setup)
 
 
 def main() -> None:
@@ -79,11 +85,11 @@ def main() -> None:
         base = rows[next(iter(VARIANTS))].median_ms
         days = f"{args.variant_days:g} day{'' if args.variant_days == 1 else 's'}"
         print(f'\n| variant ({days}) | median [ms] | p95 [ms] | ratio to '
-              'default | iterations (median) | fallbacks | EPI |')
-        print('|---|---:|---:|---:|---:|---:|---:|')
+              'default | iterations (median) | fallbacks | EPI | set-up [s] |')
+        print('|---|---:|---:|---:|---:|---:|---:|---:|')
         for name, r in rows.items():
             print(f'| {name} | {r.median_ms:.1f} | {r.p95_ms:.1f} | {r.median_ms / base:.2f} | '
-                  f'{r.iterations:g} | {r.fallbacks} | {r.epi:.4f} |')
+                  f'{r.iterations:g} | {r.fallbacks} | {r.epi:.4f} | {r.setup_s:.1f} |')
 
 
 if __name__ == '__main__':

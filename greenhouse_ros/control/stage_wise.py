@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenhouse_ros.control.ocp import EconomicOCP, NS
+from greenhouse_ros.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -49,13 +50,13 @@ class StageWiseProblem:
     def __init__(self, ocp: EconomicOCP):
         c = ocp.config
         if c.shooting != 'multiple' or ocp.lift_outputs:
-            raise ValueError(
+            raise ConfigError(
                 'a stage-wise solver needs a model whose state is its own (multiple '
                 f'shooting of the van Henten model); got model {ocp.prediction.name!r} with '
                 f"shooting={c.shooting!r}: a network's window spans {c.horizon} stages")
         if c.move_weight:
-            raise ValueError(f'move_weight={c.move_weight!r}: a stage-wise solver needs 0 '
-                             '(the move penalty couples the inputs of two stages)')
+            raise ConfigError(f'move_weight={c.move_weight!r}: a stage-wise solver needs 0 '
+                              '(the move penalty couples the inputs of two stages)')
         n, nz = c.horizon, ocp.blocks['z'][1]
         o_w, o_z, o_s = (ocp.blocks[key][0] for key in ('w', 'z', 's'))
         # For each stage-wise entry: its index in the OCP's x, or -1 for a previous input.
@@ -77,9 +78,9 @@ class StageWiseProblem:
         self._previous_source = self._position[o_w + np.arange(3 * n)]
         self.structure = StageStructure(n, [0] + [nz + 3] * n, [3 + NS] * n + [0],
                                         [3 + NS] * n + [0])
-        self._build(ocp, n, nz)
+        self._build(ocp, n, nz, o_w, o_z)
 
-    def _build(self, ocp: EconomicOCP, n: int, nz: int) -> None:
+    def _build(self, ocp: EconomicOCP, n: int, nz: int, o_w: int, o_z: int) -> None:
         sym: Any = ca.SX if ocp.config.expand else ca.MX
         x: Any = sym.sym('x', self._source.size)
         p: Any = sym.sym('p', ocp.p.numel())
@@ -95,10 +96,9 @@ class StageWiseProblem:
         row_source: list[int] = []
         row_sign: list[float] = []
         for j in range(n):
-            w_j = x[self._position[ocp.blocks['w'][0] + 3 * j + np.arange(3)].tolist()]
+            w_j = x[self._position[o_w + 3 * j + np.arange(3)].tolist()]
             z_j = (p[:nz0] if j == 0 else
-                   z_scale * x[self._position[ocp.blocks['z'][0] + nz * (j - 1)
-                                              + np.arange(nz)].tolist()])
+                   z_scale * x[self._position[o_z + nz * (j - 1) + np.arange(nz)].tolist()])
             d_j = p[nz0 + 4 * j:nz0 + 4 * (j + 1)]
             z_next, _ = ocp.prediction.transition(z_j, ca.DM(ocp.u_max) * w_j, d_j)
             state_next = self._stage_offset(j + 1)   # where x_{j+1} starts

@@ -11,6 +11,7 @@ from greenhouse_ros.control import economic_mpc, EconomicMPC, MPCConfig, nlp_sol
 from greenhouse_ros.control.base import ControlStatus, Measurement
 from greenhouse_ros.control.constraints import InputLimits
 from greenhouse_ros.control.prediction import History
+from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.default_models import load_default
 from greenhouse_ros.learning.neural_prediction import NeuralPrediction
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
@@ -275,5 +276,5 @@ def test_a_controllers_identity_names_the_settings_it_is_built_from():
 
 def test_fatrop_refuses_a_network_model():
     """A network's window spans the horizon's stages, so no stage-wise order exists."""
-    with pytest.raises(ValueError, match="model 'gru'.*window spans 4 stages"):
+    with pytest.raises(ConfigError, match="model 'gru'.*window spans 4 stages"):
         EconomicMPC(NeuralPrediction(load_default('gru')), MPCConfig(horizon=4, solver='fatrop'))
