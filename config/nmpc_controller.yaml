@@ -14,6 +14,9 @@ nmpc_controller:
     backend: 'casadi'
     # gru/lstm checkpoint path without suffix; empty: the shipped model
     checkpoint: ''
+    # the NLP's functions compiled to C for IPOPT, built before the node subscribes (minutes the
+    # first time, then cached)
+    generated_code: false
     # identity of the run this node belongs to: it sends it in every message and takes only
     # messages that carry the same ('' : a node on its own); greenhouse-ros run draws one per run
     run_id: ''

@@ -105,6 +105,9 @@ class NMPCControllerConfig:
                                     "'l4casadi' (the PyTorch module via L4CasADi)")
     checkpoint: str = _param('', 'gru/lstm checkpoint path without suffix; empty: the shipped '
                                  'model')
+    generated_code: bool = _param(False, "the NLP's functions compiled to C for IPOPT, built "
+                                         'before the node subscribes (minutes the first time, '
+                                         'then cached)')
     run_id: str = _run_id()
 
     def __post_init__(self) -> None:

@@ -64,27 +64,41 @@ def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
     return load_weather(Path(source), start=start, days=days)
 
 
-def _mpc_configs(horizon: int, max_wall_time_s: float, neural: MPCConfig | None = None
-                 ) -> tuple[MPCConfig, MPCConfig]:
+def _mpc_configs(horizon: int, max_wall_time_s: float, neural: MPCConfig | None = None,
+                 generated_code: bool = False) -> tuple[MPCConfig, MPCConfig]:
     """(the neural MPC's config: `neural` or NEURAL_MPC, the van Henten MPC's: its fallback
     with the neural one's bounds, a dataset episode varies them), at this horizon and wall
-    time. One builder for make_controller and controller_identity, so that what a controller
-    is built from and what its identity names cannot drift apart."""
+    time, the neural one's functions compiled where `generated_code` (the fallback's stay in
+    the VM: it solves rarely, and a second build would double the start-up). One builder for
+    make_controller and controller_identity, so that what a controller is built from and what
+    its identity names cannot drift apart."""
     config = replace(neural or NEURAL_MPC, horizon=horizon, max_wall_time_s=max_wall_time_s)
+    if generated_code:
+        config = replace(config, generated_code=True)
     return config, MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s,
                              bounds=config.bounds)
+
+
+def _van_henten_mpc_config(horizon: int, max_wall_time_s: float,
+                           generated_code: bool = False) -> MPCConfig:
+    """The 'mpc' controller's config (IPOPT's derivatives compiled where `generated_code`)."""
+    return MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s,
+                     generated_code=generated_code)
 
 
 def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0,
                     backend: str = 'casadi', checkpoint: str = '',
                     mpc_config: MPCConfig | None = None,
-                    weather: Weather | None = None) -> Controller:
+                    weather: Weather | None = None,
+                    generated_code: bool = False) -> Controller:
     """A controller by name (CONTROLLERS or OFFLINE).
 
     Neural ones ('gru', 'lstm') predict with `checkpoint` (a path without suffix; default the
     shipped model) through `backend` ('casadi' or 'l4casadi'), solve with `mpc_config`
     (default NEURAL_MPC) and fall back to the van Henten MPC, then the thermostat. The
-    'oracle' plans the whole `weather` at once (control.oracle).
+    'oracle' plans the whole `weather` at once (control.oracle). `generated_code`: the MPC's
+    NLP functions as compiled C (MPCConfig.generated_code; built once, minutes for a network
+    MPC, then cached); 'rule' and 'oracle' have none to compile and ignore it.
     """
     if name == 'oracle':
         if weather is None:
@@ -93,7 +107,7 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
         return OracleController(weather)
     if name == 'mpc':
         return EconomicMPC(VanHentenPrediction(),
-                           MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s))
+                           _van_henten_mpc_config(horizon, max_wall_time_s, generated_code))
     if name == 'rule':
         return RuleBasedController()
     if name in NEURAL:
@@ -105,7 +119,7 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
         if predictor.architecture.arch != name:
             raise ConfigError(f'checkpoint={checkpoint!r}: holds a '
                               f'{predictor.architecture.arch}, not a {name}')
-        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config)
+        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config, generated_code)
         neural = EconomicMPC(NeuralPrediction(predictor, backend=backend), config)
         fallback_mpc = EconomicMPC(VanHentenPrediction(), fallback)
         backups: list[Controller] = [fallback_mpc, RuleBasedController()]
@@ -116,7 +130,8 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
 
 def controller_identity(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.0,
                         backend: str = 'casadi', checkpoint: str = '',
-                        mpc_config: MPCConfig | None = None) -> dict[str, str]:
+                        mpc_config: MPCConfig | None = None,
+                        generated_code: bool = False) -> dict[str, str]:
     """What make_controller's controller of these arguments depends on, as text: its
     settings (the dataclasses' repr) and, for a neural one, the SHA-256 of its checkpoint's
     files and the back-end. Equal identities build the same controller from the same code;
@@ -126,13 +141,13 @@ def controller_identity(name: str, *, horizon: int = 24, max_wall_time_s: float 
     if name == 'rule':
         return {'controller': name, 'settings': repr(RuleConfig())}
     if name == 'mpc':
-        return {'controller': name, 'settings': repr(MPCConfig(
-            horizon=horizon, max_wall_time_s=max_wall_time_s))}
+        return {'controller': name, 'settings': repr(
+            _van_henten_mpc_config(horizon, max_wall_time_s, generated_code))}
     if name in NEURAL:
         from greenhouse_ros.learning.checkpoints import checkpoint_files
         from greenhouse_ros.learning.default_models import default_checkpoint
         files = checkpoint_files(checkpoint or default_checkpoint(name))
-        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config)
+        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config, generated_code)
         return {'controller': name, 'settings': repr(config), 'backend': backend,
                 'checkpoint': ' '.join(f'{f.name}:{hashlib.sha256(f.read_bytes()).hexdigest()}'
                                        for f in files),

@@ -74,6 +74,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='horizons of the neural controllers [steps of 900 s]')
     parser.add_argument('--backend', choices=NETWORK_BACKENDS, default='casadi',
                         help='network back-end inside the NLP')
+    parser.add_argument('--generated-code', action='store_true',
+                        help="the MPCs' NLP functions compiled to C for IPOPT (one build per "
+                             'controller and horizon on first use, then cached)')
     parser.add_argument('--days', type=float, default=None,
                         help="override every scenario's length [days] (quick looks)")
     parser.add_argument('--out', type=Path, default=Path('results') / 'table5',
@@ -99,7 +102,8 @@ def main(args: argparse.Namespace) -> int:
     for scenario in scenarios:
         weather = scenario.make_weather()
         for family, horizon in runs:
-            spec = RunSpec(family, horizon, scenario.name, weather, args.backend)
+            spec = RunSpec(family, horizon, scenario.name, weather, args.backend,
+                           args.generated_code)
             loaded = _load_run(args.out / scenario.name, spec)
             if loaded is not None:
                 done[spec.key] = loaded
@@ -147,6 +151,7 @@ class RunSpec:
     scenario: str
     weather: Weather
     backend: str
+    generated_code: bool = False
 
     @property
     def controller(self) -> str:
@@ -160,7 +165,8 @@ class RunSpec:
     def identity(self) -> dict[str, object]:
         """What the run's result depends on (the README's rule for reading one back)."""
         w = self.weather
-        return {**controller_identity(self.family, horizon=self.horizon, backend=self.backend),
+        return {**controller_identity(self.family, horizon=self.horizon, backend=self.backend,
+                                      generated_code=self.generated_code),
                 # The source's file name only: the same file read from another directory is
                 # the same weather (its values' digest decides).
                 'weather': {'source': Path(w.source).name,
@@ -199,7 +205,7 @@ def _load_run(out: Path, spec: RunSpec) -> tuple[Trajectory, Scores] | None:
 
 def _simulate(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
     controller = make_controller(spec.family, horizon=spec.horizon, backend=spec.backend,
-                                 weather=spec.weather)
+                                 weather=spec.weather, generated_code=spec.generated_code)
     t0 = time.perf_counter()
     trajectory = run_closed_loop(controller, spec.weather, forecast_steps=spec.horizon or 24,
                                  scenario=scenario_name(spec.weather), progress=progress)

@@ -78,15 +78,29 @@ def _ros_args(params: Mapping[str, object]) -> list[str]:
     return args
 
 
+GENERATED_CODE_STARTUP_S = 1800.0
+"""The replayer's wait for the graph where the controller compiles its NLP before it
+subscribes: a network MPC's first build takes minutes on two cores (then it is cached)."""
+
+
+def _startup_timeout_s(args: argparse.Namespace) -> float:
+    if args.generated_code and args.controller != 'rule':
+        return GENERATED_CODE_STARTUP_S
+    return WeatherReplayerConfig.startup_timeout_s
+
+
 def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller: str,
                   start: str, run_id: str = '') -> dict[str, list[str]]:
     """The command line of each node, parameters validated by their config dataclasses."""
     replayer = WeatherReplayerConfig(weather=str(args.weather), start=start,
                                      days=float(args.days), seed=args.seed,
                                      horizon=args.horizon,
-                                     real_time_factor=args.real_time_factor, run_id=run_id)
+                                     real_time_factor=args.real_time_factor,
+                                     startup_timeout_s=_startup_timeout_s(args), run_id=run_id)
     nmpc = NMPCControllerConfig(model=MODEL_OF_CONTROLLER[args.controller], horizon=args.horizon,
-                                backend=args.backend, checkpoint=args.checkpoint, run_id=run_id)
+                                backend=args.backend, checkpoint=args.checkpoint,
+                                generated_code=args.generated_code,
+                                run_id=run_id)
     recorder = MetricsRecorderConfig(bag_path=str(bag), scenario=scenario,
                                      controller=controller, start=start, run_id=run_id)
     plant = PlantSimConfig(run_id=run_id)
@@ -198,6 +212,9 @@ def run_graph(args: argparse.Namespace, out: Path, *,
 def main(args: argparse.Namespace) -> int:
     out = args.out or Path('bags') / f'{args.controller}-{datetime.now():%Y%m%d-%H%M%S}'
     from tqdm import tqdm
+    if args.generated_code and args.controller != 'rule':
+        print("nmpc_controller compiles its NLP's functions before step 0 (minutes the first "
+              'time, then cached)', file=sys.stderr)
     with tqdm(total=float(args.days), unit='day', desc=f'graph {args.controller}',
               file=sys.stderr, mininterval=0.5 if sys.stderr.isatty() else 15.0,
               bar_format='{l_bar}{bar}| {n:.0f}/{total:.0f} days [{elapsed}<{remaining}]') as bar:

@@ -44,13 +44,17 @@ ORACLE_HELP = ('; oracle: the whole season as one optimal-control problem with t
 
 
 def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
-    """--horizon, --backend, --checkpoint: shared by simulate and run."""
+    """--horizon, --backend, --checkpoint, --generated-code: shared by simulate and run."""
     parser.add_argument('--horizon', type=int, default=24, help='MPC horizon [steps of 900 s]')
     parser.add_argument('--backend', choices=NETWORK_BACKENDS, default='casadi',
                         help='gru/lstm: the network inside the NLP, written in CasADi symbols '
                              '(default) or the PyTorch module through L4CasADi')
     parser.add_argument('--checkpoint', default='',
                         help='gru/lstm: checkpoint path without suffix (default: shipped model)')
+    parser.add_argument('--generated-code', action='store_true',
+                        help="mpc/gru/lstm: the NLP's functions compiled to C for IPOPT (built "
+                             'on first use: about a minute for mpc, longer for a network; then '
+                             'cached in ~/.cache/greenhouse_ros/codegen)')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,7 +76,8 @@ def main(args: argparse.Namespace) -> int:
     weather = make_weather(args.weather, start=args.start, days=args.days, seed=args.seed)
     scenario = scenario_name(weather)
     controllers = [make_controller(name, horizon=args.horizon, backend=args.backend,
-                                   checkpoint=args.checkpoint, weather=weather)
+                                   checkpoint=args.checkpoint, weather=weather,
+                                   generated_code=args.generated_code)
                    for name in args.controller]
     rows = []
     for controller in controllers:

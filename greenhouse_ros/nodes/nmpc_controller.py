@@ -37,7 +37,8 @@ class NMPCController(Node):
         self.config = c = declare_config(self, NMPCControllerConfig)
         self.controller = make_controller(CONTROLLER_OF_MODEL[c.model], horizon=c.horizon,
                                           max_wall_time_s=c.max_wall_time_s,
-                                          backend=c.backend, checkpoint=c.checkpoint)
+                                          backend=c.backend, checkpoint=c.checkpoint,
+                                          generated_code=c.generated_code)
         self._inbox: dict[str, dict[int, np.ndarray]] = {t.name: {} for t in _INPUTS}
         # The answer of the latest step: control, status and diagnostics messages.
         self._decided: dict[int, tuple[Any, ...]] = {}

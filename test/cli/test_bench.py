@@ -88,3 +88,14 @@ def test_bench_table_writes_ours_beside_the_papers_and_resumes(tmp_path, capsys)
     now = {c: (folder / c / 'trajectory.csv').stat().st_mtime_ns for c in stamps}
     assert [c for c in stamps if now[c] != stamps[c]] == ['rule', 'gru6']
     assert json.loads((folder / 'gru6' / 'run.json').read_text()) == kept
+
+
+def test_a_run_with_generated_code_is_not_read_back_for_one_without():
+    """--generated-code is in each MPC run's identity (the rule has nothing to compile)."""
+    from greenhouse_ros.cli.bench import RunSpec
+    from greenhouse_ros.wiring import make_weather
+    weather = make_weather('synthetic', days=0.25)
+    for family, differs in (('mpc', True), ('gru', True), ('rule', False)):
+        plain, compiled = (RunSpec(family, 24, 'synthetic', weather, 'casadi', code).identity
+                           for code in (False, True))
+        assert (plain != compiled) == differs, family

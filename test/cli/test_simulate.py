@@ -1,12 +1,14 @@
 """`greenhouse-ros simulate` as a user runs it: files left behind, table, errors, exit codes."""
 
 import json
+import os
 from pathlib import Path
 import shutil
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from greenhouse_ros.closed_loop import CSV_COLUMNS, Trajectory
 
@@ -62,3 +64,21 @@ def test_errors_name_the_problem_and_exit_2(tmp_path):
     assert horizon.returncode == 2 and 'horizon=0' in horizon.stderr
     date = run('simulate', '--start', '2014-13-01')
     assert date.returncode == 2 and "start='2014-13-01'" in date.stderr
+
+
+@pytest.mark.slow   # three C builds of a few seconds each
+def test_simulate_with_generated_code_builds_and_steers_as_the_vm(tmp_path):
+    cache = tmp_path / 'cache'
+    scores = {}
+    for flag in ([], ['--generated-code']):
+        out = tmp_path / ('c' if flag else 'vm')
+        result = subprocess.run(
+            [EXE, 'simulate', '--controller', 'mpc', '--days', '0.25', '--horizon', '4',
+             '--out', str(out), '--no-figures', *flag], capture_output=True, text=True,
+            timeout=300, env={**os.environ, 'GREENHOUSE_ROS_CACHE': str(cache)})
+        assert result.returncode == 0, result.stderr
+        scores[bool(flag)] = json.loads((out / 'scores.json').read_text())
+    assert sorted(p.name.split('-')[0] for p in (cache / 'codegen').glob('*.so')) == [
+        'nlp_grad_f', 'nlp_hess_l', 'nlp_jac_g']
+    for key in ('epi_hfl_m2', 'dry_matter_g_m2', 'heating_kwh_m2', 'temp_violation_pct'):
+        assert scores[True][key] == pytest.approx(scores[False][key], rel=1e-9, abs=1e-12), key

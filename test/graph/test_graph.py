@@ -88,6 +88,29 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
     np.testing.assert_array_equal(csv.y, bag.trajectory.y)
 
 
+@pytest.mark.slow   # three C builds of a few seconds each
+def test_run_with_generated_code_compiles_in_the_controller_and_matches_simulate(
+        ros_env, tmp_path, monkeypatch):
+    """`run --generated-code` reaches the controller node (it builds IPOPT's three functions
+    into the cache before step 0) and steers as the in-process loop with the same libraries."""
+    cache = tmp_path / 'cache'
+    env = dict(ros_env, GREENHOUSE_ROS_CACHE=str(cache))
+    out = tmp_path / 'run'
+    result = subprocess.run([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
+                             '--days', '0.25', '--horizon', '4', '--generated-code',
+                             '--out', str(out), '--no-figures', '--timeout-s', '400'],
+                            env=env, capture_output=True, text=True, timeout=500)
+    assert result.returncode == 0, result.stderr + '\n'.join(
+        p.read_text() for p in (out / 'logs').glob('*.log'))
+    assert 'compiles its NLP' in result.stderr
+    assert sorted(p.name.split('-')[0] for p in (cache / 'codegen').glob('*.so')) == [
+        'nlp_grad_f', 'nlp_hess_l', 'nlp_jac_g']
+    monkeypatch.setenv('GREENHOUSE_ROS_CACHE', str(cache))   # the node's libraries, loaded
+    reference = run_closed_loop(make_controller('mpc', horizon=4, generated_code=True),
+                                make_weather('synthetic', days=0.25), forecast_steps=4)
+    assert_same_trajectory(read_bag(out / 'run.mcap').trajectory, reference)
+
+
 def test_two_runs_on_one_domain_do_not_steer_each_other(ros_env, tmp_path):
     """Two seasons through two graphs on one ROS domain at once (before run identities, one
     bag was refused for 196 conflicting messages and the other run hung at step 0): each

@@ -274,6 +274,37 @@ def test_a_controllers_identity_names_the_settings_it_is_built_from():
         'gru', horizon=SHORT, mpc_config=custom)['settings']
 
 
+def test_generated_code_compiles_the_primarys_functions_and_is_in_its_identity(monkeypatch):
+    """make_controller(generated_code=True) compiles the neural MPC's NLP functions (the
+    direct real-time iteration's two) and not its van Henten fallback's, and the identity of
+    bench table tells the two apart. The build itself is recorded, not run (test_codegen
+    builds and compares)."""
+    from greenhouse_ros.wiring import controller_identity
+    built: list[str] = []
+
+    def record(function):
+        built.append(function.name())
+        return function
+    monkeypatch.setattr(nlp_solvers, 'compiled', record)
+    chain = make_controller('gru', horizon=SHORT, generated_code=True)
+    assert chain.primary.config.generated_code
+    assert not chain.backups[0][1].config.generated_code
+    assert sorted(built) == ['nlp_fg', 'nlp_jac_fg']
+    identity = controller_identity('gru', horizon=SHORT, generated_code=True)
+    assert identity['settings'] == repr(chain.primary.config)
+    assert identity['fallback'] == repr(chain.backups[0][1].config)
+    assert identity != controller_identity('gru', horizon=SHORT)
+    built.clear()
+    mpc = make_controller('mpc', horizon=SHORT, generated_code=True)
+    assert mpc.config.generated_code and sorted(built) == ['nlp_grad_f', 'nlp_hess_l',
+                                                           'nlp_jac_g']
+    assert controller_identity('mpc', horizon=SHORT, generated_code=True)['settings'] == repr(
+        mpc.config) != controller_identity('mpc', horizon=SHORT)['settings']
+    built.clear()
+    make_controller('rule', generated_code=True)   # nothing to compile
+    assert built == []
+
+
 def test_fatrop_refuses_a_network_model():
     """A network's window spans the horizon's stages, so no stage-wise order exists."""
     with pytest.raises(ConfigError, match="model 'gru'.*window spans 4 stages"):

@@ -43,6 +43,21 @@ def test_bad_configuration_names_the_field(make, message):
         make()
 
 
+@pytest.mark.parametrize('flag, controller', [([], 'gru'), (['--generated-code'], 'gru'),
+                                              (['--generated-code'], 'rule')])
+def test_run_passes_generated_code_to_the_controller_and_waits_for_its_build(
+        flag, controller, tmp_path):
+    from greenhouse_ros.cli.main import build_parser
+    from greenhouse_ros.cli.run import GENERATED_CODE_STARTUP_S, node_commands
+    args = build_parser().parse_args(['run', '--controller', controller, '--days', '1', *flag])
+    commands = node_commands(args, tmp_path / 'run.mcap', 'synthetic', controller, '')
+    compiles = bool(flag) and controller != 'rule'
+    assert f'generated_code:={str(bool(flag)).lower()}' in commands['nmpc_controller']
+    startup = GENERATED_CODE_STARTUP_S if compiles else \
+        graph_config.WeatherReplayerConfig().startup_timeout_s
+    assert f'startup_timeout_s:={startup!r}' in commands['weather_replayer']
+
+
 def test_ros_args_quote_strings_so_yaml_keeps_them_strings():
     args = _ros_args({'start': '2014-02-09', 'days': 7.0, 'use_sim_time': True, 'name': "it's"})
     assert args == ['--ros-args', '-p', "start:='2014-02-09'", '-p', 'days:=7.0',
