@@ -15,7 +15,8 @@ from greenhouse_ros.learning.networks import Architecture
 from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, jacobian_markdown,
                                                       pair_split, rollout_rmse_pairs,
                                                       RolloutConfig, train_rollout)
-from greenhouse_ros.learning.train import evaluate, fold_split, rollout_rmse, train, TrainConfig
+from greenhouse_ros.learning.train import (evaluate, fold_split, rollout_rmse, train, TrainConfig,
+                                           with_relative_dry_weight)
 
 UNITS = ('g m-2', 'ppm', '°C', '%')
 
@@ -42,6 +43,10 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--output-weights', type=float, nargs=4, default=(1.0, 1.0, 1.0, 1.0),
                         metavar=('DW', 'CO2', 'TEMP', 'RH'),
                         help="factor on each output's squared error (default 1 1 1 1)")
+    parser.add_argument('--dry-weight-relative', action='store_true',
+                        help="residual only: dry weight's change proportional to the crop "
+                             '(the network learns the relative growth rate); with --init, '
+                             "the checkpoint's network is given that head, its weights kept")
 
 
 def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
@@ -49,7 +54,8 @@ def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
     preset = TrainConfig.paper if args.preset == 'paper' else TrainConfig.ours
     return preset(**overrides, max_train_windows=args.max_train_windows, seed=args.seed,
                   device=args.device, standardize_change=args.standardize_change,
-                  output_weights=tuple(args.output_weights), **fixed)
+                  output_weights=tuple(args.output_weights),
+                  dry_weight_relative=args.dry_weight_relative, **fixed)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -186,6 +192,9 @@ def main(args: argparse.Namespace) -> int:
               f'{history.seconds:.0f} s\n')
     else:
         predictor = init
+        if args.dry_weight_relative and init.architecture.dry_weight_relative is None:
+            predictor = with_relative_dry_weight(init, episodes, split.train)
+            info['dry_weight_relative_from'] = str(args.init)
         info.update({k: init.info[k] for k in ('config', 'history') if k in init.info})
         info['init'] = {'checkpoint': str(args.init), 'data': init.info.get('data')}
         # The roll-out phases the checkpoint went through before this one, oldest first.

@@ -85,7 +85,11 @@ def _forward(steps: list[ca.MX], w: dict[str, ca.DM], a: Architecture) -> ca.MX:
     if a.residual:   # the network predicts the change of y from the window's last row
         if a.change_scale is not None:
             out = out * ca.repmat(ca.DM(a.change_scale), 1, batch)
-        out = out + ca.vertcat(*[steps[-1][column, :] for column in a.y_columns])
+        y_now = ca.vertcat(*[steps[-1][column, :] for column in a.y_columns])
+        if a.dry_weight_relative is not None:   # dry weight's change scales with the crop
+            crop = a.dry_weight_relative[0] + a.dry_weight_relative[1] * y_now[0, :]
+            out = ca.vertcat(out[0, :] * crop, out[1:, :])
+        out = out + y_now
     return out
 
 

@@ -89,6 +89,8 @@ def load_checkpoint(path: str | Path) -> Predictor:
     fields['y_columns'] = tuple(fields.get('y_columns', (3, 4, 5, 6)))
     if fields.get('change_scale') is not None:
         fields['change_scale'] = tuple(float(v) for v in fields['change_scale'])
+    if fields.get('dry_weight_relative') is not None:
+        fields['dry_weight_relative'] = tuple(float(v) for v in fields['dry_weight_relative'])
     architecture = Architecture(**fields)
     model = RecurrentPredictor(architecture)
     state = _load_weights(weights_path)

@@ -121,7 +121,11 @@ class PhysicalWindowModule(nn.Module):
         if a.residual:
             if a.change_scale is not None:
                 out = out * self._w('change_scale')
-            out = out + x[:, list(a.y_columns), -1]
+            last = x[:, list(a.y_columns), -1]
+            if a.dry_weight_relative is not None:
+                crop = a.dry_weight_relative[0] + a.dry_weight_relative[1] * last[:, :1]
+                out = torch.cat([out[:, :1] * crop, out[:, 1:]], dim=1)
+            out = out + last
         return out * self._w('target_span') + self._w('target_low')
 
     def _w(self, key: str) -> torch.Tensor:

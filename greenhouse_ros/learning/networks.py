@@ -8,6 +8,7 @@ state_dicts load as they are.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+import math
 
 import torch
 from torch import nn
@@ -42,6 +43,14 @@ class Architecture:
     y(t+1) = y(t) + change_scale * out. Training fits it to the standard deviation of the
     one-step change and measures the loss in those units, so that dry weight, which moves by
     1e-4 of its range per step, weighs as much as temperature. None: 1 (no standardisation)."""
+    dry_weight_relative: tuple[float, float] | None = None
+    """Residual networks only: (a, b) with which dry weight's change (output 0) is
+    proportional to the crop, times a + b * y0 where y0 is the window's last scaled dry weight
+    and a + b * y0 = dry weight / a reference weight: the network learns the relative growth
+    rate. The plant's growth and its respiration both scale with the crop (van Henten:
+    photosynthesis with the canopy that dry weight makes, maintenance respiration with dry
+    weight), so a young crop's answer to an input is the grown crop's in proportion instead
+    of something learnt apart from far fewer windows. None: off (the paper's)."""
 
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
@@ -54,6 +63,12 @@ class Architecture:
             require(len(self.change_scale) == self.n_outputs
                     and all(s > 0 and s < float('inf') for s in self.change_scale),
                     'change_scale', self.change_scale, f'{self.n_outputs} positive numbers')
+        if self.dry_weight_relative is not None:
+            require(self.residual and len(self.dry_weight_relative) == 2
+                    and all(math.isfinite(v) for v in self.dry_weight_relative)
+                    and self.dry_weight_relative[1] > 0,
+                    'dry_weight_relative', self.dry_weight_relative,
+                    'two finite numbers (a, b > 0), only with residual=True')
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -87,7 +102,12 @@ class RecurrentPredictor(nn.Module):
         if self.architecture.residual:   # inputs and targets share the y scaling
             if self._change_scale is not None:
                 out = out * self._change_scale.to(out)
-            out = out + x[:, -1, list(self.architecture.y_columns)]
+            last = x[:, -1, list(self.architecture.y_columns)]
+            relative = self.architecture.dry_weight_relative
+            if relative is not None:
+                crop = relative[0] + relative[1] * last[:, :1]
+                out = torch.cat([out[:, :1] * crop, out[:, 1:]], dim=1)
+            out = out + last
         return out
 
 

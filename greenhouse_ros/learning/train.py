@@ -53,6 +53,9 @@ class TrainConfig:
     """Factor on each output's squared error (dry weight, CO2, temperature, humidity): more
     weight on dry weight asks for its small responses (e.g. to heating at night) to be right,
     which the economic objective sums over the horizon."""
+    dry_weight_relative: bool = False
+    """Residual networks: dry weight's change proportional to the crop
+    (Architecture.dry_weight_relative, fitted on the training windows)."""
 
     def __post_init__(self) -> None:
         require(self.epochs >= 1, 'epochs', self.epochs, '>= 1')
@@ -145,6 +148,38 @@ def change_scale(episodes: list[Episode], index: NDArray[np.int64], window: int,
     return tuple(float(max(v, 1e-6)) for v in np.std(change, axis=0))
 
 
+def dry_weight_relative(episodes: list[Episode], index: NDArray[np.int64], window: int,
+                        target_scaler: MinMaxScaler) -> tuple[float, float]:
+    """Architecture.dry_weight_relative's (a, b) for the windows `index`: a + b * y0 is dry
+    weight over a reference weight chosen so that the relative change, measured in the
+    reference's units, spreads as far as the absolute one (its standard deviation equal), and
+    change_scale and the loss weights keep their meaning."""
+    _, target, current = _rows(episodes, index, window)
+    change = (target_scaler.transform(target) - target_scaler.transform(current))[:, 0]
+    dry_weight = current[:, 0]
+    require(bool(np.all(dry_weight > 0)), 'dry weight', float(dry_weight.min()),
+            '> 0 in every window (a relative change needs a crop)')
+    reference = float(np.std(change)) / max(float(np.std(change / dry_weight)), 1e-300)
+    low, span = target_scaler.low[0], target_scaler.high[0] - target_scaler.low[0]
+    return float(low / reference), float(span / reference)
+
+
+def with_relative_dry_weight(predictor: Predictor, episodes: list[Episode],
+                             index: NDArray[np.int64], max_windows: int = 100_000) -> Predictor:
+    """`predictor` with Architecture.dry_weight_relative fitted on (at most `max_windows`,
+    evenly spread, of) the windows `index` and its weights kept: at the reference weight it
+    predicts as before, elsewhere the fine-tuning that follows has to learn the relative rate."""
+    a = predictor.architecture
+    require(a.residual, 'residual', a.residual, 'True for dry_weight_relative')
+    if len(index) > max_windows:
+        index = index[np.linspace(0, len(index) - 1, max_windows).round().astype(int)]
+    architecture = replace(a, dry_weight_relative=dry_weight_relative(
+        episodes, index, a.window, predictor.target_scaler))
+    model = RecurrentPredictor(architecture)
+    model.load_state_dict(predictor.model.state_dict())
+    return replace(predictor, model=model.eval())
+
+
 @dataclass
 class Evaluation:
     """One-step-ahead errors on a set of windows."""
@@ -210,6 +245,10 @@ def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Archi
     feature_scaler, target_scaler = fit_scalers(episodes, train_index, architecture.window)
     if config.standardize_change and architecture.residual and architecture.change_scale is None:
         architecture = replace(architecture, change_scale=change_scale(
+            episodes, train_index, architecture.window, target_scaler))
+    if config.dry_weight_relative and architecture.residual and \
+            architecture.dry_weight_relative is None:
+        architecture = replace(architecture, dry_weight_relative=dry_weight_relative(
             episodes, train_index, architecture.window, target_scaler))
     device = _device(config.device)
 

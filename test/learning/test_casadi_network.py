@@ -16,12 +16,15 @@ from greenhouse_ros.learning.scaling import MinMaxScaler
 
 def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed: int
                      ) -> Predictor:
-    """residual: False, True, or 'scaled' (residual with a per-output change_scale)."""
+    """residual: False, True, 'scaled' (residual with a per-output change_scale) or
+    'relative' (scaled, and dry weight's change proportional to the crop)."""
     torch.manual_seed(seed)
-    change_scale = (0.3, 0.01, 2.0, 0.7) if residual == 'scaled' else None
+    change_scale = (0.3, 0.01, 2.0, 0.7) if residual in ('scaled', 'relative') else None
     architecture = Architecture(arch=arch, window=5, layers=2, hidden=6, head=5,
                                 bidirectional=bidirectional, residual=bool(residual),
-                                change_scale=change_scale)
+                                change_scale=change_scale,
+                                dry_weight_relative=(0.2, 1.5) if residual == 'relative'
+                                else None)
     model = RecurrentPredictor(architecture)
     with torch.no_grad():   # weights well away from zero, so every gate matters
         for parameter in model.parameters():
@@ -36,7 +39,7 @@ def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed:
 
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
 @pytest.mark.parametrize('bidirectional', [False, True])
-@pytest.mark.parametrize('residual', [False, True, 'scaled'])
+@pytest.mark.parametrize('residual', [False, True, 'scaled', 'relative'])
 def test_casadi_network_equals_pytorch_on_random_windows(arch, bidirectional, residual):
     predictor = random_predictor(arch, bidirectional, residual, seed=3)
     network = network_function(predictor)
@@ -111,3 +114,18 @@ def test_warnings_name_the_feature_outside_the_training_range():
     history = History(y=np.array([[50.0, 600, 18.0, 70]]), u=np.zeros((1, 3)),
                       d=np.array([[100.0, 7e-4, 5, 6e-3]]))
     assert [w.split('=')[0] for w in model.warnings(history, forecast)] == ['d_temp']
+
+
+def test_a_relative_dry_weight_head_scales_the_change_with_the_crop():
+    """dry_weight_relative (a, b): dry weight's change is the plain head's times a + b * y0
+    (y0 the window's last scaled dry weight); the other outputs are untouched."""
+    relative = random_predictor('gru', True, 'relative', seed=4).model.eval()
+    plain = RecurrentPredictor(Architecture(**{**vars(relative.architecture),
+                                               'dry_weight_relative': None})).eval()
+    plain.load_state_dict(relative.state_dict())
+    x = torch.rand(16, 5, 11, generator=torch.Generator().manual_seed(0))
+    last = x[:, -1, 3]
+    with torch.no_grad():
+        got, base = relative(x), plain(x)
+    torch.testing.assert_close(got[:, 0] - last, (0.2 + 1.5 * last) * (base[:, 0] - last))
+    torch.testing.assert_close(got[:, 1:], base[:, 1:])

@@ -15,7 +15,8 @@ from greenhouse_ros.learning.dataset import Episode, FEATURES
 from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
 from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.learning.train import (_rows, evaluate, fit_scalers, fold_split,
-                                           rollout_rmse, train, TrainConfig, windows)
+                                           rollout_rmse, train, TrainConfig, windows,
+                                           with_relative_dry_weight)
 
 
 def toy_episodes(lengths=(60, 45, 80), seed=0):
@@ -125,6 +126,42 @@ def test_checkpoint_round_trip_and_foreign_state_dict(tmp_path):
         load_state_dict_file(tmp_path / 'junk.pt', window=18,
                              feature_scaler=predictor.feature_scaler,
                              target_scaler=predictor.target_scaler)
+
+
+def test_a_relative_dry_weight_head_is_fitted_kept_and_added_to_a_trained_network(tmp_path):
+    """TrainConfig.dry_weight_relative fits (a, b) so that a + b * y0 is dry weight over a
+    reference and the relative change spreads as far as the absolute one; the checkpoint keeps
+    it; with_relative_dry_weight gives a trained network the head and keeps its weights."""
+    episodes, window = toy_episodes(), 6
+    index = windows(episodes, window)
+    architecture = Architecture(arch='gru', window=window, residual=True)
+    config = TrainConfig(epochs=1, batch=32, lr=1e-3, standardize_change=True)
+    relative, _ = train(episodes, index, architecture, replace(config, dry_weight_relative=True))
+    a, b = relative.architecture.dry_weight_relative
+    _, target, current = _rows(episodes, index, window)
+    scaled_now = relative.target_scaler.transform(current)[:, 0]
+    change = relative.target_scaler.transform(target)[:, 0] - scaled_now
+    crop = a + b * scaled_now
+    np.testing.assert_allclose(crop / current[:, 0], crop[0] / current[0, 0], rtol=1e-9)
+    assert np.std(change / crop) == pytest.approx(np.std(change), rel=1e-9)
+    save_checkpoint(relative, tmp_path / 'relative')
+    back = load_checkpoint(tmp_path / 'relative')
+    assert back.architecture.dry_weight_relative == (a, b)
+    x = np.stack([episodes[0].features()[:window]] * 2)
+    np.testing.assert_allclose(back.predict(x), relative.predict(x), rtol=1e-6)
+    plain, _ = train(episodes, index, architecture, config)
+    converted = with_relative_dry_weight(plain, episodes, index)
+    assert converted.architecture.dry_weight_relative == pytest.approx((a, b))
+    for key, value in plain.model.state_dict().items():
+        assert torch.equal(converted.model.state_dict()[key], value)
+    now = x[:, -1, 3]   # dry weight's column among the features
+    low, high = converted.target_scaler.low[0], converted.target_scaler.high[0]
+    y0 = (now - low) / (high - low)
+    np.testing.assert_allclose(converted.predict(x)[:, 0] - now,
+                               (a + b * y0) * (plain.predict(x)[:, 0] - now), rtol=1e-3)
+    assert abs(a + b * y0[0] - 1) > 0.05   # the head does change the prediction
+    np.testing.assert_allclose(converted.predict(x)[:, 1:], plain.predict(x)[:, 1:],
+                               rtol=1e-6)
 
 
 def test_training_lowers_the_loss_deterministically():

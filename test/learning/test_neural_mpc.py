@@ -128,6 +128,28 @@ def test_the_batched_l4casadi_network_equals_the_mapped_one(arch):
     assert np.abs(j_batched - j_mapped).max() < 1e-5 * np.abs(j_mapped).max()
 
 
+@pytest.mark.slow
+def test_both_back_ends_scale_a_relative_dry_weight_head_alike():
+    """Architecture.dry_weight_relative inside the NLP: the CasADi graph and the PyTorch module
+    through L4CasADi give the same outputs, and not those of the network without it."""
+    pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
+    from greenhouse_ros.learning.checkpoints import Predictor
+    from greenhouse_ros.learning.networks import RecurrentPredictor
+    shipped = load_default('gru')
+    model = RecurrentPredictor(replace(shipped.architecture, dry_weight_relative=(0.3, 2.0)))
+    model.load_state_dict(shipped.model.state_dict())
+    relative = Predictor(model.eval(), shipped.feature_scaler, shipped.target_scaler)
+    low, high = shipped.feature_scaler.low, shipped.feature_scaler.high
+    window = low[:, None] + (high - low)[:, None] * np.random.default_rng(5).uniform(
+        0.1, 0.9, (11, shipped.architecture.window))
+    casadi_y, l4casadi_y, plain_y = (
+        np.array(NeuralPrediction(p, backend=b).network(window)).ravel()
+        for p, b in ((relative, 'casadi'), (relative, 'l4casadi'), (shipped, 'casadi')))
+    np.testing.assert_allclose(l4casadi_y, casadi_y, rtol=1e-5)
+    assert abs(casadi_y[0] - plain_y[0]) > 1e-3 * abs(plain_y[0] - window[3, -1])
+    np.testing.assert_allclose(casadi_y[1:], plain_y[1:], rtol=1e-12)
+
+
 @pytest.mark.parametrize('name', ['gru', 'lstm'])
 def test_neural_controllers_respect_bounds_and_rate_limits_on_every_step(name, weather):
     controller = make_controller(name, horizon=SHORT)
