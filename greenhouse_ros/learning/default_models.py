@@ -17,7 +17,9 @@ horizon sum of dry weight's response weighted 60 (the LSTM's 10: heavier, it ans
 day worse) and the pairs that step ventilation x5, CO2 x2. `gru_dw_sum` (the same without the
 input weights), `gru_jacobian_young` (dry-weight sum weighted 10), `gru_rollout` and
 `lstm_rollout` (roll-outs alone), and `gru_jacobian` (the derivative without the young crop's
-weight) ship for comparison."""
+weight) ship for comparison, and `gru_dw_relative` (the GRU default's recipe with dry
+weight's change proportional to the crop: its responses right and GRU24 above the thermostat
+on `paper-week`, but more temperature violations and less gain on unseen weather)."""
 
 
 def default_checkpoint(arch: str) -> Path:

@@ -154,3 +154,33 @@ def test_weighting_ventilations_pairs_brings_its_value_by_day_closer():
     key = 'u_vent by day: value error / cost (reported)'
     assert gates[DEFAULTS['gru']][key].value < gates['gru_dw_sum'][key].value, table
     assert gates[DEFAULTS['gru']]['dw_co2_day_3h'].passed, table
+
+
+def test_the_relative_dry_weight_gru_meets_both_response_targets_and_every_gate():
+    """`gru_dw_relative` (the GRU default's recipe with dry weight's change proportional to the
+    crop, `train --dry-weight-relative`, seed 1; models/MODEL_CARD.md): dry weight's answer to
+    CO2 by day and to heating at night both within the issue's 30 % of van Henten's, where the
+    default misses heating at night, a young crop's CO2 step by day valued closer, and every
+    gate of a default passed. Its price: one step ahead its dry-weight error on an unseen
+    record is more than twice the default's (the head multiplies the network's error by the
+    crop)."""
+    from greenhouse_ros.learning.acceptance import all_passed, gates_markdown, one_step_gates
+    name = 'gru_dw_relative'
+    relative_model = load_checkpoint(MODELS / name)
+    assert relative_model.architecture.dry_weight_relative is not None
+    gates = {n: {g.what: g for g in shipped_response_gates(n, 'gru')}
+             for n in (name, DEFAULTS['gru'])}
+    table = gates_markdown({n: list(g.values()) for n, g in gates.items()})
+    relative, default = gates[name], gates[DEFAULTS['gru']]
+    assert all_passed(list(relative.values())), table
+    for key in ('dw_co2_day_3h', 'dw_heat_night_3h', 'dw_heat_night_6h'):
+        assert relative[key].value < 0.3, table
+    assert default['dw_heat_night_6h'].value > 0.3, table
+    young = 'u_co2 by day, young crop: value error / cost (reported)'
+    assert relative[young].value < default[young].value, table
+    one_step = {n: {g.header: g for g in one_step_gates(p)}
+                for n, p in ((name, relative_model), (DEFAULTS['gru'], load_default('gru')))}
+    table = gates_markdown({n: list(g.values()) for n, g in one_step.items()})
+    assert all_passed(list(one_step[name].values())), table
+    key = 'unseen: dry weight (reported) (< inf)'
+    assert one_step[name][key].value > 2 * one_step[DEFAULTS['gru']][key].value, table
