@@ -246,8 +246,9 @@ def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Archi
     if config.standardize_change and architecture.residual and architecture.change_scale is None:
         architecture = replace(architecture, change_scale=change_scale(
             episodes, train_index, architecture.window, target_scaler))
-    if config.dry_weight_relative and architecture.residual and \
-            architecture.dry_weight_relative is None:
+    require(architecture.residual or not config.dry_weight_relative, 'dry_weight_relative',
+            config.dry_weight_relative, 'False for a network that is not residual')
+    if config.dry_weight_relative and architecture.dry_weight_relative is None:
         architecture = replace(architecture, dry_weight_relative=dry_weight_relative(
             episodes, train_index, architecture.window, target_scaler))
     device = _device(config.device)

@@ -160,6 +160,9 @@ def test_a_relative_dry_weight_head_is_fitted_kept_and_added_to_a_trained_networ
     np.testing.assert_allclose(converted.predict(x)[:, 0] - now,
                                (a + b * y0) * (plain.predict(x)[:, 0] - now), rtol=1e-3)
     assert abs(a + b * y0[0] - 1) > 0.05   # the head does change the prediction
+    with pytest.raises(ConfigError, match='dry_weight_relative'):
+        train(episodes, index, replace(architecture, residual=False),
+              replace(config, dry_weight_relative=True))
     np.testing.assert_allclose(converted.predict(x)[:, 1:], plain.predict(x)[:, 1:],
                                rtol=1e-6)
 
