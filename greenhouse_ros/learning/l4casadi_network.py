@@ -32,6 +32,7 @@ from torch import nn
 from greenhouse_ros.control.codegen import cache_base
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.learning.checkpoints import Predictor
+from greenhouse_ros.learning.networks import relative_dry_weight_change
 
 LIBRARY_SUFFIX = '.dylib' if sys.platform == 'darwin' else '.so'
 BUILD_OPTIONS = {'generate_jac': True, 'generate_adj1': False, 'generate_jac_adj1': False,
@@ -122,10 +123,7 @@ class PhysicalWindowModule(nn.Module):
             if a.change_scale is not None:
                 out = out * self._w('change_scale')
             last = x[:, list(a.y_columns), -1]
-            if a.dry_weight_relative is not None:
-                crop = a.dry_weight_relative[0] + a.dry_weight_relative[1] * last[:, :1]
-                out = torch.cat([out[:, :1] * crop, out[:, 1:]], dim=1)
-            out = out + last
+            out = relative_dry_weight_change(out, last, a) + last
         return out * self._w('target_span') + self._w('target_low')
 
     def _w(self, key: str) -> torch.Tensor:

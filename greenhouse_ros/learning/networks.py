@@ -103,12 +103,19 @@ class RecurrentPredictor(nn.Module):
             if self._change_scale is not None:
                 out = out * self._change_scale.to(out)
             last = x[:, -1, list(self.architecture.y_columns)]
-            relative = self.architecture.dry_weight_relative
-            if relative is not None:
-                crop = relative[0] + relative[1] * last[:, :1]
-                out = torch.cat([out[:, :1] * crop, out[:, 1:]], dim=1)
-            out = out + last
+            out = relative_dry_weight_change(out, last, self.architecture) + last
         return out
+
+
+def relative_dry_weight_change(change: torch.Tensor, y_now: torch.Tensor,
+                               architecture: Architecture) -> torch.Tensor:
+    """The residual head's change of y (batch, outputs) with dry weight's (column 0) scaled
+    by the crop, a + b * y_now[:, 0] (Architecture.dry_weight_relative); unchanged when off."""
+    relative = architecture.dry_weight_relative
+    if relative is None:
+        return change
+    crop = relative[0] + relative[1] * y_now[:, :1]
+    return torch.cat([change[:, :1] * crop, change[:, 1:]], dim=1)
 
 
 def parameter_count(model: nn.Module) -> int:
