@@ -37,11 +37,12 @@ NEURAL_MPC = MPCConfig(
     rti_method='direct',
     # Back-off: the plan keeps inside the temperature minimum and the RH maximum by a margin
     # for the network's prediction error (models/MODEL_CARD.md); the plant is scored on the
-    # true bounds. The error grows along the roll-out (the default GRU: 0.07 °C one step
-    # ahead, 0.37 °C after 24) and the plant lives only through the first stages of a plan,
-    # so the margin grows too: 0.15 -> 0.5 °C and 0.5 -> 1 % (sqrt of the stage). Against the
-    # flat 0.5 °C / 1 % GRU24 gained 0.9-1.3 % of EPI on the 40-day scenarios (4.892 -> 4.950
-    # synthetic-40, 5.566 -> 5.616 season-40) with violations under 0.3 %; 0.1 °C / 0.3 % at
+    # true bounds. The error grows along the roll-out (the GRU default of 2026-12-18: 0.07 °C
+    # one step ahead, 0.37 °C after 24) and the plant lives only through the first stages of a
+    # plan, so the margin grows too: 0.15 (now 0.22, below) -> 0.5 °C and 0.5 -> 1 % (sqrt of
+    # the stage). Against the flat 0.5 °C / 1 % GRU24 gained 0.9-1.3 % of EPI on the 40-day
+    # scenarios (4.892 -> 4.950 synthetic-40, 5.566 -> 5.616 season-40) with violations under
+    # 0.3 %; 0.1 °C / 0.3 % at
     # the first stage gave 1.0 % temperature violations (README, "Back-off"). A network
     # trained on the plant's derivative (both defaults) lets the optimiser ride Tmax and the
     # CO2 maximum by day, and its small errors put the house just over them (the default GRU:
@@ -51,7 +52,12 @@ NEURAL_MPC = MPCConfig(
     # the MPC meets Tmax only on a warm night, and there the margin cost humid air (GRU24 on
     # the unseen bleiswijk-autumn: RH above 85 % on 3.88 % of the steps with it at night, 2.66 %
     # without; MPC24 2.32 %; the same EPI on the other 40-day scenarios; README, "Back-off").
-    tightening=BoundTightening(temp_c=(0.15, 0.5), rh_pct=(0.5, 1.0), temp_high_c=(0.2, 0.2),
+    # The first stage's 0.22 °C (was 0.15) is for the GRU default since 2026-12-21,
+    # `gru_dw_relative`: it heats no more than MPC24 and with 0.15 °C missed the night bound
+    # at dusk on 1.1-1.7 % of the 40-day steps; 0.22 °C holds that to 0.3-0.4 % and keeps
+    # 74-82 % of MPC24's gain (0.3 °C: 0.0-0.1 % and 72-79 %). The LSTM default did not need
+    # it and keeps 1.6-8.6 points less of the gain with it (models/MODEL_CARD.md).
+    tightening=BoundTightening(temp_c=(0.22, 0.5), rh_pct=(0.5, 1.0), temp_high_c=(0.2, 0.2),
                                co2_ppm=(15.0, 15.0), temp_high_at_night=False))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
 

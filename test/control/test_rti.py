@@ -49,8 +49,14 @@ def _run(name, method, weather, steps, **settings):
 @pytest.mark.parametrize('name', ['van_henten', 'gru'])
 @pytest.mark.parametrize('line_search_steps', [3, 0])
 def test_direct_rti_follows_sqpmethod_step_for_step(name, line_search_steps, weather):
-    """The same closed loop, cold start (ten iterations) included, to rounding."""
-    runs = {method: _run(name, method, weather, 24, line_search_steps=line_search_steps)
+    """The same closed loop, cold start (ten iterations) included, to rounding. sqpmethod's
+    convergence test is off (tol 1e-12): at NEURAL_MPC's 1e-4 it stops at a point that meets
+    the tolerance, where the direct iteration takes every iteration it is given, and on the
+    flat problem of the GRU default (`gru_dw_relative`) those further steps still move an
+    input by up to 5e-4 on the first sample, so the two loops part by 7e-3 within 24 steps
+    (with `gru_input_weighted` by 1e-7). The step itself is what is compared here."""
+    runs = {method: _run(name, method, weather, 24, line_search_steps=line_search_steps,
+                         tol=1e-12)
             for method in ('sqpmethod', 'direct')}
     (a, calls_a), (b, calls_b) = runs['sqpmethod'], runs['direct']
     assert np.all(a.ok[:-1]) and np.all(b.ok[:-1])

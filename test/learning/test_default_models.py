@@ -57,7 +57,8 @@ def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch)
     models"; `acceptance.response_gates`): the climate's answer to heating, ventilation and
     CO2 dosing right in sign at every benchmark state, the signs of at least 80 % of all
     checks, dry weight's answer to CO2 by day within 30 % of van Henten's over 3 h and to
-    heating at night within 40 % (the issue's 30 % is unmet: README)."""
+    heating at night within 40 % (the issue's 30 %: the GRU default's own test below holds
+    it to that; the LSTM's is unmet, README)."""
     from greenhouse_ros.learning.acceptance import all_passed, gates_markdown
     gates = list(shipped_response_gates(DEFAULTS[arch], arch))
     assert [g.limit for g in gates[-7:]] == pytest.approx([0.3, 0.4, 0.4] + [float('inf')] * 4)
@@ -67,6 +68,9 @@ def test_shipped_model_answers_the_inputs_as_the_plant_does_where_measured(arch)
 
 ROLLOUT_ONLY = MODELS / 'gru_rollout'
 """The GRU default before the derivative training (roll-outs alone), shipped for comparison."""
+INPUT_WEIGHTED = 'gru_input_weighted'
+"""The GRU default of 2026-12-18 to 2026-12-21, shipped for comparison: the recipe of the
+default since (`gru_dw_relative`) without the relative dry-weight head."""
 
 
 def _dry_weight_derivative(path, episode):
@@ -82,16 +86,16 @@ def test_the_derivative_trained_grus_have_the_plants_derivative_where_roll_outs_
     the window's older rows that the plant does not have. `gru_jacobian` (the derivative
     without the young crop's weight) errs by less than half of that on every input, last row
     and older rows; `gru_jacobian_young`, which keeps the young crop one step ahead, by less
-    than half through the older rows and less on the last row. The default (that recipe with
-    the dry-weight sum weighted 60 and ventilation's pairs x5) gives some of it back to the
-    roll-out's responses (heating through the older rows 26 against 18; the roll-out-only GRU
-    39) and still errs less than the roll-out-only GRU everywhere. All answer CO2 by day far
-    better."""
+    than half through the older rows and less on the last row. `gru_input_weighted` (that
+    recipe with the dry-weight sum weighted 60 and ventilation's pairs x5) gives some of it
+    back to the roll-out's responses (heating through the older rows 26 against 18; the
+    roll-out-only GRU 39) and still errs less than the roll-out-only GRU everywhere. All
+    answer CO2 by day far better."""
     from greenhouse_ros.learning.acceptance import gates_markdown
     old = _dry_weight_derivative(ROLLOUT_ONLY, unseen_episode)
     jacobian = _dry_weight_derivative(MODELS / 'gru_jacobian', unseen_episode)
     young = _dry_weight_derivative(MODELS / 'gru_jacobian_young', unseen_episode)
-    default = _dry_weight_derivative(default_checkpoint('gru'), unseen_episode)
+    default = _dry_weight_derivative(MODELS / INPUT_WEIGHTED, unseen_episode)
     for c in range(3):
         for key in ('last_row_error', 'older_rows_effect'):
             assert jacobian[key][c] < 0.5 * old[key][c], (key, c, jacobian, old)
@@ -99,7 +103,7 @@ def test_the_derivative_trained_grus_have_the_plants_derivative_where_roll_outs_
         assert young['older_rows_effect'][c] < 0.5 * old['older_rows_effect'][c], (
             c, young, old)
         assert young['last_row_error'][c] < old['last_row_error'][c], (c, young, old)
-    for name in ('gru_jacobian', 'gru_jacobian_young', DEFAULTS['gru']):
+    for name in ('gru_jacobian', 'gru_jacobian_young', INPUT_WEIGHTED):
         predictor = load_checkpoint(MODELS / name)
         assert parameter_count(predictor.model) == parameter_count(
             load_checkpoint(ROLLOUT_ONLY).model)
@@ -124,18 +128,18 @@ def test_the_default_lstm_has_the_plants_derivative_where_the_roll_out_lstm_has_
         assert default['last_row_error'][c] < old['last_row_error'][c], (c, default, old)
 
 
-def test_the_gru_default_answers_co2_by_day_where_the_default_before_did_not():
-    """The GRU default, `gru_input_weighted` (the recipe of the default before,
+def test_the_input_weighted_gru_answers_co2_by_day_where_the_one_before_did_not():
+    """`gru_input_weighted` (the GRU default of 2026-12-18, the recipe of the default before,
     `gru_jacobian_young`, with the dry-weight-sum term six times heavier and the pairs that step
     ventilation x5, CO2 x2; models/MODEL_CARD.md): dry weight's answer to CO2 by day within 30 %
     of van Henten's, where the one before erred by more, and the climate's signs as right. Its
     price: dry weight's answer to heating at night, within the issue's 30 % for the one before,
-    is 37-40 % off (held within 40 % by the default's gate)."""
+    is 37-40 % off (held within 40 % by a default's gate)."""
     from greenhouse_ros.learning.acceptance import gates_markdown
     gates = {name: {g.what: g for g in shipped_response_gates(name, 'gru')}
-             for name in (DEFAULTS['gru'], 'gru_jacobian_young')}
+             for name in (INPUT_WEIGHTED, 'gru_jacobian_young')}
     table = gates_markdown({name: list(g.values()) for name, g in gates.items()})
-    default, before = gates[DEFAULTS['gru']], gates['gru_jacobian_young']
+    default, before = gates[INPUT_WEIGHTED], gates['gru_jacobian_young']
     assert default['dw_co2_day_3h'].value < 0.3 < before['dw_co2_day_3h'].value, table
     assert all(g.passed for what, g in before.items() if 'sign' in what), table
     for key in ('dw_heat_night_3h', 'dw_heat_night_6h'):
@@ -145,33 +149,34 @@ def test_the_gru_default_answers_co2_by_day_where_the_default_before_did_not():
 def test_weighting_ventilations_pairs_brings_its_value_by_day_closer():
     """What a step of ventilation by day is worth to the MPC's objective over 6 h is the
     largest error of the GRUs trained without input weights (`gru_dw_sum`: 9.4 times the
-    step's cost). The default, the same recipe with ventilation's pairs x5 (and CO2's x2), errs
-    less there, and keeps dry weight's answer to CO2 by day within the 30 % gate."""
+    step's cost). `gru_input_weighted`, the same recipe with ventilation's pairs x5 (and CO2's
+    x2), errs less there, and keeps dry weight's answer to CO2 by day within the 30 % gate."""
     from greenhouse_ros.learning.acceptance import gates_markdown
     gates = {name: {g.what: g for g in shipped_response_gates(name, 'gru')}
-             for name in (DEFAULTS['gru'], 'gru_dw_sum')}
+             for name in (INPUT_WEIGHTED, 'gru_dw_sum')}
     table = gates_markdown({name: list(g.values()) for name, g in gates.items()})
     key = 'u_vent by day: value error / cost (reported)'
-    assert gates[DEFAULTS['gru']][key].value < gates['gru_dw_sum'][key].value, table
-    assert gates[DEFAULTS['gru']]['dw_co2_day_3h'].passed, table
+    assert gates[INPUT_WEIGHTED][key].value < gates['gru_dw_sum'][key].value, table
+    assert gates[INPUT_WEIGHTED]['dw_co2_day_3h'].passed, table
 
 
-def test_the_relative_dry_weight_gru_meets_both_response_targets_and_every_gate():
-    """`gru_dw_relative` (the GRU default's recipe with dry weight's change proportional to the
-    crop, `train --dry-weight-relative`, seed 1; models/MODEL_CARD.md): dry weight's answer to
-    CO2 by day and to heating at night both within the issue's 30 % of van Henten's, where the
-    default misses heating at night, a young crop's CO2 step by day valued closer, and every
-    gate of a default passed. Its price: one step ahead its dry-weight error on an unseen
-    record is more than twice the default's (the head multiplies the network's error by the
-    crop)."""
+def test_the_gru_default_meets_both_dry_weight_response_targets_and_every_gate():
+    """The GRU default since 2026-12-21, `gru_dw_relative` (`gru_input_weighted`'s recipe with
+    dry weight's change proportional to the crop, `train --dry-weight-relative`, seed 1;
+    models/MODEL_CARD.md): dry weight's answer to CO2 by day and to heating at night both
+    within the issue's 30 % of van Henten's, where `gru_input_weighted` misses heating at
+    night, a young crop's CO2 step by day valued closer, and every gate of a default passed.
+    Its price: one step ahead its dry-weight error on an unseen record is more than twice
+    `gru_input_weighted`'s (the head multiplies the network's error by the crop)."""
     from greenhouse_ros.learning.acceptance import all_passed, gates_markdown, one_step_gates
-    name = 'gru_dw_relative'
-    relative_model = load_checkpoint(MODELS / name)
+    name = DEFAULTS['gru']
+    assert name == 'gru_dw_relative'
+    relative_model = load_default('gru')
     assert relative_model.architecture.dry_weight_relative is not None
     gates = {n: {g.what: g for g in shipped_response_gates(n, 'gru')}
-             for n in (name, DEFAULTS['gru'])}
+             for n in (name, INPUT_WEIGHTED)}
     table = gates_markdown({n: list(g.values()) for n, g in gates.items()})
-    relative, default = gates[name], gates[DEFAULTS['gru']]
+    relative, default = gates[name], gates[INPUT_WEIGHTED]
     assert all_passed(list(relative.values())), table
     for key in ('dw_co2_day_3h', 'dw_heat_night_3h', 'dw_heat_night_6h'):
         assert relative[key].value < 0.3, table
@@ -179,8 +184,9 @@ def test_the_relative_dry_weight_gru_meets_both_response_targets_and_every_gate(
     young = 'u_co2 by day, young crop: value error / cost (reported)'
     assert relative[young].value < default[young].value, table
     one_step = {n: {g.header: g for g in one_step_gates(p)}
-                for n, p in ((name, relative_model), (DEFAULTS['gru'], load_default('gru')))}
+                for n, p in ((name, relative_model),
+                             (INPUT_WEIGHTED, load_checkpoint(MODELS / INPUT_WEIGHTED)))}
     table = gates_markdown({n: list(g.values()) for n, g in one_step.items()})
     assert all_passed(list(one_step[name].values())), table
     key = 'unseen: dry weight (reported) (< inf)'
-    assert one_step[name][key].value > 2 * one_step[DEFAULTS['gru']][key].value, table
+    assert one_step[name][key].value > 2 * one_step[INPUT_WEIGHTED][key].value, table
