@@ -42,8 +42,8 @@ NEURAL_MPC = MPCConfig(
     # plan, so the margin grows too: 0.15 (now 0.22, below) -> 0.5 °C and 0.5 -> 1 % (sqrt of
     # the stage). Against the flat 0.5 °C / 1 % GRU24 gained 0.9-1.3 % of EPI on the 40-day
     # scenarios (4.892 -> 4.950 synthetic-40, 5.566 -> 5.616 season-40) with violations under
-    # 0.3 %; 0.1 °C / 0.3 % at
-    # the first stage gave 1.0 % temperature violations (README, "Back-off"). A network
+    # 0.3 %; 0.1 °C / 0.3 % at the first stage gave 1.0 % temperature violations (README,
+    # "Back-off"). A network
     # trained on the plant's derivative (both defaults) lets the optimiser ride Tmax and the
     # CO2 maximum by day, and its small errors put the house just over them (the default GRU:
     # 2.5-6.7 % of the steps too hot, 9.6-11.3 % above 1000 ppm on the 40-day scenarios);
