@@ -47,14 +47,17 @@ def children(pid: int) -> dict[str, int]:
 
 
 def sample(pid: int) -> tuple[float, float] | None:
-    """(resident memory [MiB], CPU time [s]) of a process, None once it has ended."""
+    """(resident memory [MiB], CPU time [s]) of a process, None once it has ended (a zombie,
+    exited but not yet reaped by `run`, has a status without VmRSS)."""
     try:
         status = Path(f'/proc/{pid}/status').read_text()
         fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     except OSError:
         return None
-    rss_kib = int(re.search(r'VmRSS:\s+(\d+)', status).group(1))
-    return rss_kib / 1024.0, (int(fields[11]) + int(fields[12])) / _TICKS
+    rss = re.search(r'VmRSS:\s+(\d+)', status)
+    if rss is None:
+        return None
+    return int(rss.group(1)) / 1024.0, (int(fields[11]) + int(fields[12])) / _TICKS
 
 
 def run_graph(exe: str, common: list[str], out: Path

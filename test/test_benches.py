@@ -4,6 +4,7 @@ import importlib.util
 from pathlib import Path
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -87,6 +88,27 @@ def test_soak_bench_samples_every_node_and_compares_the_loops():
         'weather_replayer', 'plant_sim', 'nmpc_controller', 'metrics_recorder']
     assert 'not sampled' not in result.stdout
     assert 'trajectories agree' in result.stdout and 'ratio graph / in-process' in result.stdout
+
+
+def test_the_soak_bench_counts_a_node_that_exited_as_ended_not_as_an_error():
+    # A node that has exited but is not yet reaped by `run` is a zombie whose status has no
+    # VmRSS line; sampling it once crashed the bench (one of three full test runs).
+    import os
+    soak = _bench_module('bench_soak')
+    rss_mib, cpu_s = soak.sample(os.getpid())
+    assert rss_mib > 1.0 and cpu_s > 0.0
+    child = os.fork()
+    if child == 0:
+        os._exit(0)
+    try:
+        for _ in range(200):   # until the child has exited (a zombie until waited for)
+            if 'Z' in Path(f'/proc/{child}/stat').read_text().rsplit(')', 1)[1].split()[0]:
+                break
+            time.sleep(0.01)
+        assert soak.sample(child) is None
+    finally:
+        os.waitpid(child, 0)
+    assert soak.sample(child) is None   # reaped: no /proc entry at all
 
 
 @pytest.mark.weather_data
