@@ -101,7 +101,7 @@ def test_the_soak_bench_counts_a_node_that_exited_as_ended_not_as_an_error():
     if child == 0:
         os._exit(0)
     try:
-        for _ in range(200):   # until the child has exited (a zombie until waited for)
+        for _ in range(1000):   # until the child has exited (a zombie until waited for)
             if 'Z' in Path(f'/proc/{child}/stat').read_text().rsplit(')', 1)[1].split()[0]:
                 break
             time.sleep(0.01)
