@@ -54,7 +54,8 @@ def test_direct_rti_follows_sqpmethod_step_for_step(name, line_search_steps, wea
     the tolerance, where the direct iteration takes every iteration it is given, and on the
     flat problem of the GRU default (`gru_dw_relative`) those further steps still move an
     input by up to 5e-4 on the first sample, so the two loops part by 7e-3 within 24 steps
-    (with `gru_input_weighted` by 1e-7). The step itself is what is compared here."""
+    (with `gru_input_weighted` by 1e-7; both measured once, with this test at tol 1e-4). The
+    step itself is what is compared here."""
     runs = {method: _run(name, method, weather, 24, line_search_steps=line_search_steps,
                          tol=1e-12)
             for method in ('sqpmethod', 'direct')}
