@@ -34,7 +34,7 @@ from greenhouse_ros.control.economic_mpc import RTI_METHODS
 from greenhouse_ros.control.prediction import NETWORK_BACKENDS
 from greenhouse_ros.scenarios import load_scenario, ScenarioConfig
 from greenhouse_ros.scores import score
-from greenhouse_ros.wiring import make_controller, NEURAL, NEURAL_MPC
+from greenhouse_ros.wiring import make_controller, NEURAL, NEURAL_MPC, neural_mpc_config
 
 LAST = ('solver, own work', 'set-up', 'Python around', 'step')
 NESTED = {'nlp_fg': 'linesearch'}
@@ -139,7 +139,8 @@ def main() -> None:
                                if split_name(name)[0] in NEURAL else [('', '')])]
     for name, method, qp in runs:
         family, horizon = split_name(name)
-        config = replace(NEURAL_MPC, rti_method=method, qp_solver=qp) if method else None
+        config = (replace(neural_mpc_config(family), rti_method=method, qp_solver=qp)
+                  if method else None)
         controller = make_controller(family, horizon=horizon, backend=args.backend,
                                      mpc_config=config, weather=weather)
         mpc = getattr(controller, 'primary', controller)

@@ -24,7 +24,7 @@ from greenhouse_ros.control import EconomicMPC
 from greenhouse_ros.learning.default_models import load_default
 from greenhouse_ros.learning.neural_prediction import NeuralPrediction
 from greenhouse_ros.scores import score
-from greenhouse_ros.wiring import make_weather, NEURAL_MPC
+from greenhouse_ros.wiring import make_weather, NEURAL_MPC, neural_mpc_config
 
 GENEROUS_S = 60.0
 """Time budget per solve of most variants: long enough that the cold start after a fallback
@@ -72,6 +72,7 @@ def main() -> None:
     args = parser.parse_args()
     weather = make_weather('synthetic', days=args.days)
     predictor = load_default(args.arch)
+    tightening = neural_mpc_config(args.arch).tightening
     variants = {**BACKENDS, **(SOLVERS if args.solvers else {})}
     print(f'{args.arch.upper()}{args.horizon} on {args.days:g} synthetic days '
           f'({len(weather)} steps), {args.repeat} run(s) of each variant in turn')
@@ -82,7 +83,9 @@ def main() -> None:
             prediction = NeuralPrediction(   # l4casadi: a cached build
                 predictor, backend=backend.removesuffix('-mapped'),
                 batched=not backend.endswith('-mapped'))
+            # the model's own back-off (wiring.neural_mpc_config) under every variant
             mpc = EconomicMPC(prediction, replace(config, horizon=args.horizon,
+                                                  tightening=tightening,
                                                   max_wall_time_s=budget_s))
             t0 = time.perf_counter()
             trajectory = run_closed_loop(mpc, weather, forecast_steps=args.horizon)

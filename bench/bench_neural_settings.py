@@ -4,9 +4,10 @@ Usage: python bench/bench_neural_settings.py --controller gru --horizon 24 --sce
        [--days D] [--start 2014-03-04] [--checkpoint PATH] SETTING [SETTING ...]
 `--controller van_henten` runs the same solver settings with the van Henten model inside: the
 neural MPC's ceiling with a perfect model (what its solver and back-off alone cost).
-Each SETTING is '-' (the defaults, NEURAL_MPC) or comma-separated key=value pairs of
-MPCConfig fields, plus night_low, day_low, night_high, day_high, co2_max and rh_max for the
-planned bounds (the scores keep the SPEC's), and
+Each SETTING is '-' (the defaults: NEURAL_MPC with the checkpoint's back-off, as
+make_controller builds it; NEURAL_MPC for van_henten) or comma-separated key=value pairs of
+MPCConfig fields over those, plus night_low, day_low, night_high, day_high, co2_max and
+rh_max for the planned bounds (the scores keep the SPEC's), and
 tighten_temp=FIRST:LAST, tighten_rh=FIRST:LAST, tighten_temp_high=FIRST:LAST,
 tighten_co2=FIRST:LAST and tighten_profile=sqrt|linear for the margins along the horizon
 (BoundTightening: Tmin, RH max, Tmax, CO2 max), tighten_temp_high_night=0|1 (the Tmax margin
@@ -24,26 +25,26 @@ from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import Controller, EconomicMPC, MPCConfig, VanHentenPrediction
 from greenhouse_ros.scenarios import load_scenario
 from greenhouse_ros.scores import score
-from greenhouse_ros.wiring import make_controller, NEURAL_MPC
+from greenhouse_ros.wiring import make_controller, NEURAL_MPC, neural_mpc_config
 
 BOUND_KEYS = ('night_low', 'day_low', 'night_high', 'day_high', 'co2_max', 'rh_max',
               'tighten_temp', 'tighten_rh', 'tighten_temp_high', 'tighten_co2', 'tighten_profile',
               'tighten_temp_high_night')
 
 
-def config_from(setting: str) -> MPCConfig:
-    """NEURAL_MPC with the setting's fields replaced (values typed like the defaults)."""
+def config_from(setting: str, base: MPCConfig = NEURAL_MPC) -> MPCConfig:
+    """`base` with the setting's fields replaced (values typed like the defaults)."""
     if setting == '-':
-        return NEURAL_MPC
+        return base
     pairs = dict(item.split('=', 1) for item in setting.split(','))
-    b = NEURAL_MPC.bounds
+    b = base.bounds
     bounds = replace(b, night_temp_c=(float(pairs.pop('night_low', b.night_temp_c[0])),
                                       float(pairs.pop('night_high', b.night_temp_c[1]))),
                      day_temp_c=(float(pairs.pop('day_low', b.day_temp_c[0])),
                                  float(pairs.pop('day_high', b.day_temp_c[1]))),
                      co2_max_ppm=float(pairs.pop('co2_max', b.co2_max_ppm)),
                      rh_max_pct=float(pairs.pop('rh_max', b.rh_max_pct)))
-    t = NEURAL_MPC.tightening
+    t = base.tightening
 
     def first_last(key: str, default: tuple[float, float]) -> tuple[float, float]:
         if key not in pairs:
@@ -63,7 +64,7 @@ def config_from(setting: str) -> MPCConfig:
     if unknown:
         raise SystemExit(f'setting {setting!r}: unknown {unknown}; expected MPCConfig fields '
                          f'or {", ".join(BOUND_KEYS)}')
-    return replace(NEURAL_MPC, bounds=bounds, tightening=tightening,
+    return replace(base, bounds=bounds, tightening=tightening,
                    **{k: types[k](v) for k, v in pairs.items()})
 
 
@@ -82,8 +83,10 @@ def main() -> None:
     weather = replace(scenario, **overrides).make_weather()
     print(f'{args.controller.upper()}{args.horizon} on {args.scenario} '
           f'({weather.start:%Y-%m-%d} +{len(weather) / 96:g} d)')
+    base = (NEURAL_MPC if args.controller == 'van_henten' else
+            neural_mpc_config(args.controller, args.checkpoint))
     for setting in args.settings:
-        config = config_from(setting)
+        config = config_from(setting, base)
         controller: Controller
         if args.controller == 'van_henten':   # the neural MPC's solver with the true model
             controller = EconomicMPC(VanHentenPrediction(),

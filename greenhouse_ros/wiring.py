@@ -5,10 +5,12 @@ The core stages never choose their collaborators; this module (and only it) does
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import replace
 from datetime import datetime
 import hashlib
 from pathlib import Path
+from typing import Any
 
 from greenhouse_ros.control import (EconomicMPC, MPCConfig, RuleBasedController, RuleConfig,
                                     VanHentenPrediction)
@@ -56,10 +58,42 @@ NEURAL_MPC = MPCConfig(
     # `gru_dw_relative`: it heats no more than MPC24 and with 0.15 °C missed the night bound
     # at dusk on 1.1-1.7 % of the 40-day steps; 0.22 °C holds that to 0.3-0.4 % and keeps
     # 74-82 % of MPC24's gain (0.3 °C: 0.0-0.1 % and 72-79 %). The LSTM default did not need
-    # it and keeps 1.6-8.6 points less of the gain with it (models/MODEL_CARD.md).
+    # it (1.6-8.6 points less of the gain with it), so it carries its own 0.15 °C in its
+    # checkpoint (neural_mpc_config; models/MODEL_CARD.md); a model that carries none plans
+    # with these.
     tightening=BoundTightening(temp_c=(0.22, 0.5), rh_pct=(0.5, 1.0), temp_high_c=(0.2, 0.2),
                                co2_ppm=(15.0, 15.0), temp_high_at_night=False))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""
+
+
+def neural_mpc_config(name: str, checkpoint: str | Path = '') -> MPCConfig:
+    """NEURAL_MPC for the neural controller `name` ('gru' or 'lstm') predicting with
+    `checkpoint` (default: the shipped one of `name`): the back-off the checkpoint carries
+    (checkpoints.BACK_OFF, measured in closed loop for that model) over NEURAL_MPC's
+    tightening, NEURAL_MPC itself where it carries none. The base of make_controller's and
+    controller_identity's neural config; a caller that changes another setting starts from
+    it (an explicit `mpc_config` is taken as given, back-off included)."""
+    from greenhouse_ros.learning.checkpoints import BACK_OFF, checkpoint_files, read_back_off
+    from greenhouse_ros.learning.default_models import default_checkpoint
+    path = checkpoint or default_checkpoint(name)
+    return config_with_back_off(read_back_off(path), f'{checkpoint_files(path)[1]}: {BACK_OFF}')
+
+
+def config_with_back_off(back_off: Mapping[str, Any], where: str) -> MPCConfig:
+    """NEURAL_MPC with `back_off` (BoundTightening fields as a checkpoint's JSON holds them,
+    any subset) over its tightening.
+
+    Raises:
+        ConfigError: an unknown field, a bad value, or a margin that leaves no room inside
+            the bounds, named under `where`.
+    """
+    if not back_off:
+        return NEURAL_MPC
+    tightening = NEURAL_MPC.tightening.with_values(back_off, where)
+    try:
+        return replace(NEURAL_MPC, tightening=tightening)
+    except ConfigError as error:
+        raise ConfigError(f'{where}: {error}') from None
 
 
 def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
@@ -70,15 +104,15 @@ def make_weather(source: str = 'synthetic', *, start: datetime | None = None,
     return load_weather(Path(source), start=start, days=days)
 
 
-def _mpc_configs(horizon: int, max_wall_time_s: float, neural: MPCConfig | None = None,
+def _mpc_configs(horizon: int, max_wall_time_s: float, neural: MPCConfig,
                  generated_code: bool = False) -> tuple[MPCConfig, MPCConfig]:
-    """(the neural MPC's config: `neural` or NEURAL_MPC, the van Henten MPC's: its fallback
-    with the neural one's bounds, a dataset episode varies them), at this horizon and wall
+    """(the neural MPC's config: `neural`, the van Henten MPC's: its fallback with the
+    neural one's bounds, a dataset episode varies them), at this horizon and wall
     time, the neural one's functions compiled where `generated_code` (the fallback's stay in
     the VM: it solves rarely, and a second build would double the start-up). One builder for
     make_controller and controller_identity, so that what a controller is built from and what
     its identity names cannot drift apart."""
-    config = replace(neural or NEURAL_MPC, horizon=horizon, max_wall_time_s=max_wall_time_s)
+    config = replace(neural, horizon=horizon, max_wall_time_s=max_wall_time_s)
     if generated_code:
         config = replace(config, generated_code=True)
     return config, MPCConfig(horizon=horizon, max_wall_time_s=max_wall_time_s,
@@ -101,10 +135,11 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
 
     Neural ones ('gru', 'lstm') predict with `checkpoint` (a path without suffix; default the
     shipped model) through `backend` ('casadi' or 'l4casadi'), solve with `mpc_config`
-    (default NEURAL_MPC) and fall back to the van Henten MPC, then the thermostat. The
-    'oracle' plans the whole `weather` at once (control.oracle). `generated_code`: the MPC's
-    NLP functions as compiled C (MPCConfig.generated_code; built once, minutes for a network
-    MPC, then cached); 'rule' and 'oracle' have none to compile and ignore it.
+    (default: neural_mpc_config's, NEURAL_MPC with the checkpoint's back-off) and fall back
+    to the van Henten MPC, then the thermostat. The 'oracle' plans the whole `weather` at
+    once (control.oracle). `generated_code`: the MPC's NLP functions as compiled C
+    (MPCConfig.generated_code; built once, minutes for a network MPC, then cached); 'rule'
+    and 'oracle' have none to compile and ignore it.
     """
     if name == 'oracle':
         if weather is None:
@@ -125,7 +160,9 @@ def make_controller(name: str, *, horizon: int = 24, max_wall_time_s: float = 2.
         if predictor.architecture.arch != name:
             raise ConfigError(f'checkpoint={checkpoint!r}: holds a '
                               f'{predictor.architecture.arch}, not a {name}')
-        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config, generated_code)
+        config, fallback = _mpc_configs(horizon, max_wall_time_s,
+                                        mpc_config or neural_mpc_config(name, checkpoint),
+                                        generated_code)
         neural = EconomicMPC(NeuralPrediction(predictor, backend=backend), config)
         fallback_mpc = EconomicMPC(VanHentenPrediction(), fallback)
         backups: list[Controller] = [fallback_mpc, RuleBasedController()]
@@ -153,7 +190,9 @@ def controller_identity(name: str, *, horizon: int = 24, max_wall_time_s: float 
         from greenhouse_ros.learning.checkpoints import checkpoint_files
         from greenhouse_ros.learning.default_models import default_checkpoint
         files = checkpoint_files(checkpoint or default_checkpoint(name))
-        config, fallback = _mpc_configs(horizon, max_wall_time_s, mpc_config, generated_code)
+        config, fallback = _mpc_configs(horizon, max_wall_time_s,
+                                        mpc_config or neural_mpc_config(name, checkpoint),
+                                        generated_code)
         return {'controller': name, 'settings': repr(config), 'backend': backend,
                 'checkpoint': ' '.join(f'{f.name}:{hashlib.sha256(f.read_bytes()).hexdigest()}'
                                        for f in files),

@@ -8,7 +8,8 @@ import sys
 from types import FrameType
 
 from greenhouse_ros import __version__
-from greenhouse_ros.cli import bench, crossval, dataset, replay, run, score, simulate, train
+from greenhouse_ros.cli import (back_off, bench, crossval, dataset, replay, run, score, simulate,
+                                train)
 from greenhouse_ros.errors import GreenhouseError
 from greenhouse_ros.sweeps import SweepError
 
@@ -21,6 +22,7 @@ SUBCOMMANDS = {
     'train': (train, 'train one BiGRU/BiLSTM predictor and score it on held-out data'),
     'crossval': (crossval, "10-fold cross-validation over the paper's grid, tables, figures"),
     'bench': (bench, "the paper's Table 5: every controller and horizon on the same scenarios"),
+    'back-off': (back_off, 'show or set the margins a checkpoint carries for its neural MPC'),
 }
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import sys
 
 from greenhouse_ros.errors import ConfigError
-from greenhouse_ros.learning.checkpoints import load_checkpoint, save_checkpoint
+from greenhouse_ros.learning.checkpoints import BACK_OFF, load_checkpoint, save_checkpoint
 from greenhouse_ros.learning.dataset import (Episode, load_dataset, load_step_responses,
                                              StepResponses, TARGETS)
 from greenhouse_ros.learning.jacobian_training import JacobianConfig, train_jacobian
@@ -287,9 +287,11 @@ def main(args: argparse.Namespace) -> int:
                                  split.test[::max(1, len(split.test) // 2000)])
     info['test_jacobian'] = fidelity
     print('\n' + jacobian_markdown(fidelity))
+    # What was measured of the --init model is not this one's: its back-off (a margin for
+    # that model's errors) least of all.
     predictor.info = {**{k: v for k, v in predictor.info.items()
                          if k not in ('input_response', 'rollout', 'rollout_earlier', 'init',
-                                      'test_jacobian', 'jacobian_phase')},
+                                      'test_jacobian', 'jacobian_phase', BACK_OFF)},
                       **info}
     if not args.no_response_report:
         from greenhouse_ros.learning.neural_prediction import NeuralPrediction

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from greenhouse_ros.errors import require
+from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.plant.plant import ACTUATOR_MAX
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
@@ -124,6 +126,38 @@ class BoundTightening:
             require(len(value) == 2 and min(value) >= 0, name, value, '(first, last), both >= 0')
         require(self.profile in TIGHTENING_PROFILES, 'profile', self.profile,
                 f'one of {TIGHTENING_PROFILES}')
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as JSON values (pairs as lists): what a checkpoint's back-off holds."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    def with_values(self, values: Mapping[str, Any], where: str) -> BoundTightening:
+        """A copy with `values` (as_dict's form, any subset of the fields) in place of these.
+
+        Raises:
+            ConfigError: an unknown field or a value of the wrong kind, named as
+                '<where>.<field>=<value>'.
+        """
+        kinds = {f.name: getattr(self, f.name) for f in fields(self)}
+        typed: dict[str, Any] = {}
+        for name, value in values.items():
+            require(name in kinds, f'{where}.{name}', value,
+                    f'not a back-off field; expected one of {", ".join(kinds)}')
+            default = kinds[name]
+            if isinstance(default, tuple):
+                ok = (isinstance(value, (list, tuple)) and len(value) == 2 and
+                      all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                          and np.isfinite(v) and v >= 0 for v in value))
+                require(ok, f'{where}.{name}', value, '[first, last], both finite and >= 0')
+                typed[name] = (float(value[0]), float(value[1]))
+            else:
+                require(isinstance(value, type(default)), f'{where}.{name}', value,
+                        f'a {type(default).__name__}')
+                typed[name] = value
+        try:
+            return replace(self, **typed)
+        except ConfigError as error:
+            raise ConfigError(f'{where}: {error}') from None
 
     def margins(self, horizon: int) -> dict[str, NDArray[np.float64]]:
         """Inward margins of stages 1..horizon, each (horizon,), by the soft bound they move:

@@ -23,6 +23,11 @@ from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
 from greenhouse_ros.learning.scaling import MinMaxScaler
 
 FORMAT = 'greenhouse_ros.predictor/1'
+BACK_OFF = 'mpc_back_off'
+"""Key of a checkpoint's back-off in its JSON: BoundTightening fields (its as_dict form, any
+subset) that the neural MPC predicting with this model plans with in place of NEURAL_MPC's
+(wiring.neural_mpc_config). A margin is a property of a model's errors, so it travels with
+the model; `greenhouse-ros back-off` shows and sets it."""
 
 
 @dataclass
@@ -72,6 +77,39 @@ def save_checkpoint(predictor: Predictor, path: str | Path) -> tuple[Path, Path]
     return weights, meta
 
 
+def _read_meta(path: str | Path) -> tuple[Path, dict[str, Any]]:
+    _, meta_path = checkpoint_files(path)
+    if not meta_path.is_file():
+        raise FileNotFoundError(f'checkpoint metadata not found: {meta_path}')
+    meta = json.loads(meta_path.read_text())
+    if meta.get('format') != FORMAT:
+        raise ConfigError(f'{meta_path}: format={meta.get("format")!r}, expected {FORMAT!r}')
+    return meta_path, meta
+
+
+def read_back_off(path: str | Path) -> dict[str, Any]:
+    """The back-off a checkpoint carries (BACK_OFF; {} where it carries none), from its JSON
+    alone: no weights, no torch model."""
+    meta_path, meta = _read_meta(path)
+    back_off = meta.get(BACK_OFF, {})
+    if not isinstance(back_off, dict):
+        raise ConfigError(f'{meta_path}: {BACK_OFF}={back_off!r}: expected an object of '
+                          'back-off fields (BoundTightening)')
+    return back_off
+
+
+def write_back_off(path: str | Path, back_off: dict[str, Any] | None) -> Path:
+    """Store `back_off` as the checkpoint's BACK_OFF (None or {}: remove it), every other key
+    of its JSON as it was; returns the JSON's path. The file's SHA-256 changes with it, so a
+    kept `bench table` run of the old back-off is not read back as the new one's."""
+    meta_path, meta = _read_meta(path)
+    meta.pop(BACK_OFF, None)
+    if back_off:
+        meta[BACK_OFF] = back_off
+    meta_path.write_text(json.dumps(meta, indent=1) + '\n')
+    return meta_path
+
+
 def load_checkpoint(path: str | Path) -> Predictor:
     """Read a checkpoint written by save_checkpoint (<path>.pt + <path>.json).
 
@@ -79,12 +117,8 @@ def load_checkpoint(path: str | Path) -> Predictor:
         FileNotFoundError: either file is missing.
         ConfigError: the JSON is not of this format or does not match the weights.
     """
-    weights_path, meta_path = checkpoint_files(path)
-    if not meta_path.is_file():
-        raise FileNotFoundError(f'checkpoint metadata not found: {meta_path}')
-    meta = json.loads(meta_path.read_text())
-    if meta.get('format') != FORMAT:
-        raise ConfigError(f'{meta_path}: format={meta.get("format")!r}, expected {FORMAT!r}')
+    weights_path, _ = checkpoint_files(path)
+    meta_path, meta = _read_meta(path)
     fields = dict(meta['architecture'])
     fields['y_columns'] = tuple(fields.get('y_columns', (3, 4, 5, 6)))
     if fields.get('change_scale') is not None:

@@ -333,11 +333,11 @@ def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = Non
     elif scenario.policy in NEURAL_POLICIES:
         # The neural MPC as the CLI and the nodes make it (its fallbacks included); wiring is
         # the one place that maps a name to a controller. Imported here: it loads torch.
-        from greenhouse_ros.wiring import make_controller, NEURAL_MPC
+        from greenhouse_ros.wiring import make_controller, neural_mpc_config
+        base = neural_mpc_config(scenario.policy, scenario.checkpoint)
         neural = make_controller(scenario.policy, horizon=scenario.horizon,
                                  checkpoint=scenario.checkpoint,
-                                 mpc_config=replace(NEURAL_MPC, bounds=bounds,
-                                                    parallel_threads=1))
+                                 mpc_config=replace(base, bounds=bounds, parallel_threads=1))
         controller = PerturbedController(neural, scenario.perturbation, scenario.seed)
     else:
         mpc = EconomicMPC(VanHentenPrediction(),

@@ -1,5 +1,8 @@
 """Input limits (box, rate, night CO2) and the day/night output bounds."""
 
+from dataclasses import replace
+import json
+
 import numpy as np
 import pytest
 
@@ -71,3 +74,28 @@ def test_temperature_bounds_follow_radiation():
 def test_bad_configuration_names_the_field(make, message):
     with pytest.raises(ConfigError, match=message):
         make()
+
+
+def test_a_back_off_reads_back_from_its_json_form():
+    # A checkpoint carries its back-off as JSON (checkpoints.BACK_OFF): pairs as lists.
+    t = BoundTightening(temp_c=(0.22, 0.5), co2_ppm=(15.0, 15.0), temp_high_at_night=False)
+    assert t.with_values(json.loads(json.dumps(t.as_dict())), 'ck') == t
+    assert t.with_values({'temp_c': [0.15, 0.5]}, 'ck') == replace(t, temp_c=(0.15, 0.5))
+    assert t.with_values({'temp_c': [0, 1]}, 'ck').temp_c == (0.0, 1.0)   # ints are numbers
+    assert t.with_values({}, 'ck') == t
+
+
+@pytest.mark.parametrize('values, message', [
+    ({'temp': [0.1, 0.2]}, r'ck\.temp=\[0\.1, 0\.2\]: not a back-off field; expected one '
+                           'of temp_c, rh_pct'),
+    ({'temp_c': [0.1]}, r'ck\.temp_c=\[0\.1\]: \[first, last\]'),
+    ({'temp_c': [float('nan'), 0.5]}, r'ck\.temp_c=\[nan, 0\.5\]: \[first, last\], both finite'),
+    ({'rh_pct': [0.5, -1.0]}, r'ck\.rh_pct=\[0\.5, -1\.0\]'),
+    ({'co2_ppm': 'wide'}, "ck\\.co2_ppm='wide'"),
+    ({'temp_c': [True, 0.5]}, r'ck\.temp_c=\[True, 0\.5\]'),
+    ({'temp_high_at_night': 1}, r'ck\.temp_high_at_night=1: a bool'),
+    ({'profile': 'cubic'}, "ck: profile='cubic'"),
+])
+def test_a_bad_back_off_names_where_the_field_and_the_value(values, message):
+    with pytest.raises(ConfigError, match=message):
+        BoundTightening().with_values(values, 'ck')

@@ -190,3 +190,17 @@ def test_the_gru_default_meets_both_dry_weight_response_targets_and_every_gate()
     assert all_passed(list(one_step[name].values())), table
     key = 'unseen: dry weight (reported) (< inf)'
     assert one_step[name][key].value > 2 * one_step[INPUT_WEIGHTED][key].value, table
+
+
+def test_each_shipped_default_plans_with_the_back_off_it_was_measured_with():
+    # The GRU default needs NEURAL_MPC's 0.22 °C at the first stage (it missed the night bound
+    # at dusk with 0.15); the LSTM default kept more of MPC24's gain with 0.15 at the same
+    # violations (README, Table 5), so its checkpoint carries that and nothing else.
+    from dataclasses import replace
+
+    from greenhouse_ros.wiring import make_controller, NEURAL_MPC, neural_mpc_config
+    assert neural_mpc_config('gru') is NEURAL_MPC and NEURAL_MPC.tightening.temp_c == (0.22, 0.5)
+    lstm = neural_mpc_config('lstm')
+    assert lstm.tightening == replace(NEURAL_MPC.tightening, temp_c=(0.15, 0.5))
+    assert replace(lstm, tightening=NEURAL_MPC.tightening) == NEURAL_MPC
+    assert make_controller('lstm', horizon=6).primary.ocp.margins['temp_low'][0] == 0.15

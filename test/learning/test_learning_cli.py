@@ -56,13 +56,18 @@ def test_rollout_training_from_step_responses_and_the_response_report(tiny_datas
     meta = json.loads(first.with_suffix('.json').read_text())
     assert meta['rollout']['history']['horizon'] == [2, 8]
     assert 'input_response' not in meta
-    # Fine-tuning a checkpoint: no one-step phase, its architecture kept, and the report.
+    # Fine-tuning a checkpoint: no one-step phase, its architecture kept, and the report;
+    # not its back-off, a margin measured for the other model's errors.
+    run('back-off', str(first), '--temp-c', '0.3', '0.6')
+    assert json.loads(first.with_suffix('.json').read_text())['mpc_back_off'] == {
+        'temp_c': [0.3, 0.6]}
     second = tmp_path / 'tuned'
     result = run('train', '--data', str(tiny_dataset), '--init', str(first), '--fold', '0',
                  '--rollout-horizons', '8', '--pairs-per-epoch', '20', '--out', str(second))
     assert 'one-step epochs' not in result.stdout and 'Input responses of gru' in result.stdout
     meta = json.loads(second.with_suffix('.json').read_text())
     assert meta['architecture']['window'] == 4 and meta['init']['checkpoint'] == str(first)
+    assert 'mpc_back_off' not in meta
     assert [stage['history']['horizon'] for stage in meta['rollout_earlier']] == [[2, 8]]
     assert meta['rollout']['history']['horizon'] == [8]
     response = meta['input_response']

@@ -296,6 +296,46 @@ def test_a_controllers_identity_names_the_settings_it_is_built_from():
         'gru', horizon=SHORT, mpc_config=custom)['settings']
 
 
+def test_a_checkpoint_carries_its_own_back_off_into_the_neural_mpc(tmp_path):
+    """A margin for a model's errors travels with the model: the neural MPC plans with the
+    back-off its checkpoint carries (NEURAL_MPC's where it carries none), the identity of
+    bench table names it, an explicit config is taken as given, and a bad one is refused
+    naming the file and the field."""
+    import shutil
+
+    from greenhouse_ros.control.constraints import BoundTightening
+    from greenhouse_ros.learning.checkpoints import checkpoint_files, write_back_off
+    from greenhouse_ros.learning.default_models import default_checkpoint
+    from greenhouse_ros.wiring import controller_identity
+    model = tmp_path / 'gru_copy'
+    for source, copy in zip(checkpoint_files(default_checkpoint('gru')),
+                            checkpoint_files(model)):
+        shutil.copyfile(source, copy)
+    plain = make_controller('gru', horizon=SHORT, checkpoint=str(model))
+    assert plain.primary.config.tightening == NEURAL_MPC.tightening
+    before = controller_identity('gru', horizon=SHORT, checkpoint=str(model))
+    write_back_off(model, {'temp_c': [0.15, 0.5], 'co2_ppm': [5.0, 10.0]})
+    chain = make_controller('gru', horizon=SHORT, checkpoint=str(model))
+    expected = replace(NEURAL_MPC.tightening, temp_c=(0.15, 0.5), co2_ppm=(5.0, 10.0))
+    assert chain.primary.config.tightening == expected
+    assert chain.primary.ocp.margins['temp_low'][0] == 0.15   # what the NLP plans against
+    assert chain.primary.ocp.margins['co2_high'][-1] == 10.0
+    assert chain.backups[0][1].config.tightening == BoundTightening()   # the true model's
+    identity = controller_identity('gru', horizon=SHORT, checkpoint=str(model))
+    assert identity['settings'] == repr(chain.primary.config)
+    assert identity['settings'] != before['settings']
+    assert identity['checkpoint'] != before['checkpoint']   # the JSON's digest moved with it
+    given = make_controller('gru', horizon=SHORT, checkpoint=str(model), mpc_config=NEURAL_MPC)
+    assert given.primary.config.tightening == NEURAL_MPC.tightening
+    write_back_off(model, None)
+    assert make_controller('gru', horizon=SHORT, checkpoint=str(model)).primary.config == (
+        plain.primary.config)
+    write_back_off(model, {'temp_c': [3.0, 9.0]})   # no room left inside the 5 °C band
+    with pytest.raises(ConfigError,
+                       match=r'gru_copy\.json: mpc_back_off: .*temp_c=\(3\.0, 9\.0\)'):
+        make_controller('gru', horizon=SHORT, checkpoint=str(model))
+
+
 def test_generated_code_compiles_the_primarys_functions_and_is_in_its_identity(monkeypatch):
     """make_controller(generated_code=True) compiles the neural MPC's NLP functions (the
     direct real-time iteration's two) and not its van Henten fallback's, and the identity of

@@ -1,0 +1,68 @@
+"""`greenhouse-ros back-off CHECKPOINT`: the margins the neural MPC plans with for a model.
+
+A network's prediction errors are its own, so the margin that keeps the plant inside the
+bounds despite them travels with the model, in its checkpoint's JSON (checkpoints.BACK_OFF);
+a checkpoint that carries none plans with NEURAL_MPC's (README, "Back-off"). Without options
+this prints the back-off the neural MPC would plan with; with them it stores the given fields
+over what the checkpoint carries.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import fields
+
+from greenhouse_ros.control.constraints import BoundTightening
+from greenhouse_ros.errors import ConfigError
+
+MARGINS = (('--temp-c', 'temp_c', '°C above the temperature minimum'),
+           ('--rh-pct', 'rh_pct', '%% RH below the RH maximum'),
+           ('--temp-high-c', 'temp_high_c', '°C below the temperature maximum'),
+           ('--co2-ppm', 'co2_ppm', 'ppm below the CO2 maximum'))
+"""The command's options: (flag, BoundTightening field, what the margin is)."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('checkpoint', metavar='CHECKPOINT',
+                        help="a checkpoint (path without suffix), or 'gru' / 'lstm' for the "
+                             'shipped one (shown only: the package is not written to)')
+    for flag, name, what in MARGINS:
+        parser.add_argument(flag, nargs=2, type=float, metavar=('FIRST', 'LAST'), dest=name,
+                            help=f'margin at the first and the last stage [{what}]')
+    parser.add_argument('--clear', action='store_true',
+                        help="remove the checkpoint's back-off: the neural MPC then plans "
+                             "with NEURAL_MPC's")
+
+
+def main(args: argparse.Namespace) -> int:
+    from greenhouse_ros.learning.checkpoints import (BACK_OFF, checkpoint_files, read_back_off,
+                                                     write_back_off)
+    from greenhouse_ros.learning.default_models import DEFAULTS, default_checkpoint
+    from greenhouse_ros.wiring import config_with_back_off
+    given = {name: list(getattr(args, name)) for _, name, _ in MARGINS
+             if getattr(args, name) is not None}
+    shipped = args.checkpoint in DEFAULTS
+    path = default_checkpoint(args.checkpoint) if shipped else args.checkpoint
+    where = f'{checkpoint_files(path)[1]}: {BACK_OFF}'
+    if (given or args.clear) and shipped:
+        raise ConfigError(f'checkpoint={args.checkpoint!r}: the shipped model is part of the '
+                          'package; give the path of a copy to change its back-off')
+    if given and args.clear:
+        raise ConfigError('--clear: with margins to set as well; give one or the other')
+    back_off = {} if args.clear else {**read_back_off(path), **given}
+    config = config_with_back_off(back_off, where)   # refuses a bad one before writing
+    if given or args.clear:
+        print(f'wrote {write_back_off(path, back_off)}')
+    print(back_off_table(config.tightening, set(back_off)))
+    return 0
+
+
+def back_off_table(tightening: BoundTightening, carried: set[str]) -> str:
+    """Markdown: each field of the back-off, and whether the checkpoint carries it."""
+    rows = ['| field | first stage (or value) | last stage | from |', '|---|---:|---:|---|']
+    for f in fields(tightening):
+        value = getattr(tightening, f.name)
+        first, last = value if isinstance(value, tuple) else (value, '')
+        rows.append(f'| {f.name} | {first} | {last} | '
+                    f'{"checkpoint" if f.name in carried else "default"} |')
+    return '\n'.join(rows)
