@@ -131,6 +131,18 @@ class BoundTightening:
         """The fields as JSON values (pairs as lists): what a checkpoint's back-off holds."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
+    def describe(self) -> str:
+        """One line for a log: each margin from the first stage to the last, the zero ones
+        left out ('none' if all are)."""
+        tmax = '' if self.temp_high_at_night else ' by day'
+        return ', '.join(
+            f'{name}{first:g}->{last:g} {unit}'
+            for name, (first, last), unit in (('Tmin +', self.temp_c, '°C'),
+                                              ('RH max -', self.rh_pct, '%'),
+                                              ('Tmax -', self.temp_high_c, '°C' + tmax),
+                                              ('CO2 max -', self.co2_ppm, 'ppm'))
+            if first or last) or 'none'
+
     def with_values(self, values: Mapping[str, Any], where: str) -> BoundTightening:
         """A copy with `values` (as_dict's form, any subset of the fields) in place of these.
 

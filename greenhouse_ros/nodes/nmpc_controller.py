@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 
 from greenhouse_ros.bag import contract
 from greenhouse_ros.bag.contract import Topic
-from greenhouse_ros.control import Measurement
+from greenhouse_ros.control import EconomicMPC, Measurement
 from greenhouse_ros.diagnostics import controller_diagnostic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import CONTROLLER_OF_MODEL, NMPCControllerConfig
@@ -54,9 +54,14 @@ class NMPCController(Node):
         for topic in _INPUTS:
             self.create_subscription(Float64MultiArray, topic.name, self._callback(topic),
                                      _qos.SUBSCRIBE)
-        backend = f', backend {c.backend}' if c.model in NEURAL else ''
+        neural = ''
+        if c.model in NEURAL:   # which back-off: the checkpoint's own or NEURAL_MPC's
+            primary = getattr(self.controller, 'primary', None)
+            neural = f', backend {c.backend}' + (
+                f', back-off {primary.config.tightening.describe()}'
+                if isinstance(primary, EconomicMPC) else '')
         self.get_logger().info(f'{self.controller.name}: model {c.model}, horizon {c.horizon}'
-                               f'{backend}')
+                               f'{neural}')
 
     def _answer_publishers(self) -> tuple[Any, ...]:
         return self._control_pub, self._status_pub, self._diagnostics_pub

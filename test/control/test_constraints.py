@@ -99,3 +99,13 @@ def test_a_back_off_reads_back_from_its_json_form():
 def test_a_bad_back_off_names_where_the_field_and_the_value(values, message):
     with pytest.raises(ConfigError, match=message):
         BoundTightening().with_values(values, 'ck')
+
+
+def test_a_back_off_describes_itself_in_one_line():
+    # The controller node logs it at start-up: which margins a run plans with.
+    assert BoundTightening().describe() == 'none'
+    assert BoundTightening(temp_c=(0.22, 0.5), temp_high_c=(0.2, 0.2), co2_ppm=(15.0, 15.0),
+                           temp_high_at_night=False).describe() == (
+        'Tmin +0.22->0.5 °C, Tmax -0.2->0.2 °C by day, CO2 max -15->15 ppm')
+    assert BoundTightening(rh_pct=(0.0, 1.0), temp_high_c=(0.1, 0.3)).describe() == (
+        'RH max -0->1 %, Tmax -0.1->0.3 °C')
