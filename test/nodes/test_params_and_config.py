@@ -89,3 +89,24 @@ def test_declare_config_accepts_an_integer_for_a_float_and_validates():
         bad.destroy_node()
     finally:
         context.try_shutdown()
+
+
+@pytest.mark.ros
+def test_the_controller_node_logs_the_back_off_it_plans_with(capfd):
+    # The LSTM default carries its own first-stage margin (0.15 °C, not NEURAL_MPC's 0.22):
+    # a run's log says which one its controller plans with.
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from greenhouse_ros.nodes.nmpc_controller import NMPCController
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = NMPCController(context=context, parameter_overrides=[
+            Parameter('model', value='lstm'), Parameter('horizon', value=6)])
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert ('lstm6: model lstm, horizon 6, backend casadi, back-off Tmin +0.15->0.5 °C, '
+            'RH max -0.5->1 %') in capfd.readouterr().err
