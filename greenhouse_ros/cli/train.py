@@ -47,6 +47,9 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                         help="residual only: dry weight's change proportional to the crop "
                              '(the network learns the relative growth rate); with --init, '
                              "the checkpoint's network is given that head, its weights kept")
+    parser.add_argument('--dry-weight-saturation', type=float, default=None, metavar='G_M2',
+                        help='with --dry-weight-relative and --init: the crop factor saturates '
+                             'at this dry weight [g m-2] as a canopy closes (default: linear)')
 
 
 def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
@@ -157,6 +160,12 @@ def load_data(folders: list[Path]) -> tuple[list[Episode], list[StepResponses | 
 def main(args: argparse.Namespace) -> int:
     episodes, steps = load_data(args.data)
     init = load_checkpoint(args.init) if args.init else None
+    if args.dry_weight_saturation is not None and (
+            init is None or not args.dry_weight_relative
+            or init.architecture.dry_weight_relative is not None):
+        raise ConfigError(f'--dry-weight-saturation={args.dry_weight_saturation!r}: only with '
+                          '--dry-weight-relative, converting an --init checkpoint without '
+                          'that head')
     if init is not None:
         a = init.architecture
         for name, value in (('arch', a.arch), ('window', a.window)):
@@ -193,7 +202,8 @@ def main(args: argparse.Namespace) -> int:
     else:
         predictor = init
         if args.dry_weight_relative and init.architecture.dry_weight_relative is None:
-            predictor = with_relative_dry_weight(init, episodes, split.train)
+            predictor = with_relative_dry_weight(init, episodes, split.train,
+                                                 saturation_g_m2=args.dry_weight_saturation)
             info['dry_weight_relative_from'] = str(args.init)
         info.update({k: init.info[k] for k in ('config', 'history') if k in init.info})
         info['init'] = {'checkpoint': str(args.init), 'data': init.info.get('data')}

@@ -88,6 +88,8 @@ def _forward(steps: list[ca.MX], w: dict[str, ca.DM], a: Architecture) -> ca.MX:
         y_now = ca.vertcat(*[steps[-1][column, :] for column in a.y_columns])
         if a.dry_weight_relative is not None:   # dry weight's change scales with the crop
             crop = a.dry_weight_relative[0] + a.dry_weight_relative[1] * y_now[0, :]
+            if a.dry_weight_saturation is not None:   # networks.relative_dry_weight_change
+                crop = -ca.expm1(-a.dry_weight_saturation * crop) / a.dry_weight_saturation
             out = ca.vertcat(out[0, :] * crop, out[1:, :])
         out = out + y_now
     return out

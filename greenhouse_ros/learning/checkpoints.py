@@ -125,6 +125,8 @@ def load_checkpoint(path: str | Path) -> Predictor:
         fields['change_scale'] = tuple(float(v) for v in fields['change_scale'])
     if fields.get('dry_weight_relative') is not None:
         fields['dry_weight_relative'] = tuple(float(v) for v in fields['dry_weight_relative'])
+    if fields.get('dry_weight_saturation') is not None:
+        fields['dry_weight_saturation'] = float(fields['dry_weight_saturation'])
     architecture = Architecture(**fields)
     model = RecurrentPredictor(architecture)
     state = _load_weights(weights_path)

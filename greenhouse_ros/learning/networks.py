@@ -51,6 +51,12 @@ class Architecture:
     photosynthesis with the canopy that dry weight makes, maintenance respiration with dry
     weight), so a young crop's answer to an input is the grown crop's in proportion instead
     of something learnt apart from far fewer windows. None: off (the paper's)."""
+    dry_weight_saturation: float | None = None
+    """With dry_weight_relative only: s > 0 with which the crop factor c = a + b * y0
+    saturates, (1 - exp(-s c)) / s: c for a young crop, at most 1 / s for a grown one. Van
+    Henten's photosynthesis grows with the canopy, 1 - exp(-c_pl,d dry weight), which closes
+    at a few tens of g m-2; a factor linear in dry weight multiplies a grown crop's error by
+    ten. s is the reference weight over the saturation weight. None: linear."""
 
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
@@ -69,6 +75,10 @@ class Architecture:
                     and self.dry_weight_relative[1] > 0,
                     'dry_weight_relative', self.dry_weight_relative,
                     'two finite numbers (a, b > 0), only with residual=True')
+        if self.dry_weight_saturation is not None:
+            require(self.dry_weight_relative is not None and
+                    0 < self.dry_weight_saturation < float('inf'), 'dry_weight_saturation',
+                    self.dry_weight_saturation, 'a finite number > 0, with dry_weight_relative')
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -115,6 +125,9 @@ def relative_dry_weight_change(change: torch.Tensor, y_now: torch.Tensor,
     if relative is None:
         return change
     crop = relative[0] + relative[1] * y_now[:, :1]
+    s = architecture.dry_weight_saturation
+    if s is not None:
+        crop = -torch.expm1(-s * crop) / s
     return torch.cat([change[:, :1] * crop, change[:, 1:]], dim=1)
 
 

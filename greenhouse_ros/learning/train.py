@@ -165,16 +165,24 @@ def dry_weight_relative(episodes: list[Episode], index: NDArray[np.int64], windo
 
 
 def with_relative_dry_weight(predictor: Predictor, episodes: list[Episode],
-                             index: NDArray[np.int64], max_windows: int = 100_000) -> Predictor:
+                             index: NDArray[np.int64], max_windows: int = 100_000,
+                             saturation_g_m2: float | None = None) -> Predictor:
     """`predictor` with Architecture.dry_weight_relative fitted on (at most `max_windows`,
     evenly spread, of) the windows `index` and its weights kept: at the reference weight it
-    predicts as before, elsewhere the fine-tuning that follows has to learn the relative rate."""
+    predicts as before, elsewhere the fine-tuning that follows has to learn the relative rate.
+    `saturation_g_m2`: the crop factor saturates at that dry weight
+    (Architecture.dry_weight_saturation); None: linear."""
     a = predictor.architecture
     require(a.residual, 'residual', a.residual, 'True for dry_weight_relative')
     if len(index) > max_windows:
         index = index[np.linspace(0, len(index) - 1, max_windows).round().astype(int)]
-    architecture = replace(a, dry_weight_relative=dry_weight_relative(
-        episodes, index, a.window, predictor.target_scaler))
+    relative = dry_weight_relative(episodes, index, a.window, predictor.target_scaler)
+    saturation = None
+    if saturation_g_m2 is not None:
+        require(saturation_g_m2 > 0, 'saturation_g_m2', saturation_g_m2, '> 0 [g m-2]')
+        span = predictor.target_scaler.high[0] - predictor.target_scaler.low[0]
+        saturation = float(span / relative[1]) / saturation_g_m2   # reference / saturation
+    architecture = replace(a, dry_weight_relative=relative, dry_weight_saturation=saturation)
     model = RecurrentPredictor(architecture)
     model.load_state_dict(predictor.model.state_dict())
     return replace(predictor, model=model.eval())

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from greenhouse_ros.control.prediction import History
+from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.casadi_network import network_function
 from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.default_models import load_default
@@ -16,14 +17,17 @@ from greenhouse_ros.learning.scaling import MinMaxScaler
 
 def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed: int
                      ) -> Predictor:
-    """residual: False, True, 'scaled' (residual with a per-output change_scale) or
-    'relative' (scaled, and dry weight's change proportional to the crop)."""
+    """residual: False, True, 'scaled' (residual with a per-output change_scale),
+    'relative' (scaled, and dry weight's change proportional to the crop) or 'saturating'
+    (relative, the crop factor saturating)."""
     torch.manual_seed(seed)
-    change_scale = (0.3, 0.01, 2.0, 0.7) if residual in ('scaled', 'relative') else None
+    relative = residual in ('relative', 'saturating')
+    change_scale = (0.3, 0.01, 2.0, 0.7) if residual == 'scaled' or relative else None
     architecture = Architecture(arch=arch, window=5, layers=2, hidden=6, head=5,
                                 bidirectional=bidirectional, residual=bool(residual),
                                 change_scale=change_scale,
-                                dry_weight_relative=(0.2, 1.5) if residual == 'relative'
+                                dry_weight_relative=(0.2, 1.5) if relative else None,
+                                dry_weight_saturation=0.7 if residual == 'saturating'
                                 else None)
     model = RecurrentPredictor(architecture)
     with torch.no_grad():   # weights well away from zero, so every gate matters
@@ -39,7 +43,7 @@ def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed:
 
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
 @pytest.mark.parametrize('bidirectional', [False, True])
-@pytest.mark.parametrize('residual', [False, True, 'scaled', 'relative'])
+@pytest.mark.parametrize('residual', [False, True, 'scaled', 'relative', 'saturating'])
 def test_casadi_network_equals_pytorch_on_random_windows(arch, bidirectional, residual):
     predictor = random_predictor(arch, bidirectional, residual, seed=3)
     network = network_function(predictor)
@@ -129,3 +133,31 @@ def test_a_relative_dry_weight_head_scales_the_change_with_the_crop():
         got, base = relative(x), plain(x)
     torch.testing.assert_close(got[:, 0] - last, (0.2 + 1.5 * last) * (base[:, 0] - last))
     torch.testing.assert_close(got[:, 1:], base[:, 1:])
+
+
+def test_a_saturating_crop_factor_is_linear_for_a_young_crop_and_bounded_for_a_grown_one():
+    """dry_weight_saturation s: the crop factor c = a + b * y0 becomes (1 - exp(-s c)) / s,
+    about c where s c is small and never above 1 / s (a closed canopy)."""
+    saturating = random_predictor('gru', True, 'saturating', seed=4).model.double().eval()
+    plain = RecurrentPredictor(Architecture(**{**vars(saturating.architecture),
+                                               'dry_weight_relative': None,
+                                               'dry_weight_saturation': None})).double().eval()
+    plain.load_state_dict(saturating.state_dict())
+    x = torch.rand(16, 5, 11, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    x[:8, -1, 3] = 1e-4 - 0.2 / 1.5 + 1e-3 * x[:8, -1, 3]   # c = a + b y0 about 1e-3: young
+    x[8:, -1, 3] = 20.0 + x[8:, -1, 3]                        # c about 30: grown, s c = 21
+    last = x[:, -1, 3]
+    with torch.no_grad():
+        got, base = saturating(x), plain(x)
+    c = 0.2 + 1.5 * last
+    torch.testing.assert_close(got[:, 0] - last, (1 - torch.exp(-0.7 * c)) / 0.7
+                               * (base[:, 0] - last))
+    torch.testing.assert_close((got[:8, 0] - last[:8]) / (base[:8, 0] - last[:8]), c[:8],
+                               rtol=1e-3, atol=0)
+    torch.testing.assert_close((got[8:, 0] - last[8:]) / (base[8:, 0] - last[8:]),
+                               torch.full((8,), 1 / 0.7, dtype=torch.float64), rtol=1e-6,
+                               atol=0)
+    torch.testing.assert_close(got[:, 1:], base[:, 1:])
+    with pytest.raises(ConfigError, match='dry_weight_saturation=0.5: a finite number > 0, '
+                                          'with dry_weight_relative'):
+        Architecture(arch='gru', window=5, residual=True, dry_weight_saturation=0.5)

@@ -165,6 +165,21 @@ def test_a_relative_dry_weight_head_is_fitted_kept_and_added_to_a_trained_networ
               replace(config, dry_weight_relative=True))
     np.testing.assert_allclose(converted.predict(x)[:, 1:], plain.predict(x)[:, 1:],
                                rtol=1e-6)
+    # A saturating crop factor: s is the reference weight over the saturation weight [g m-2],
+    # and it survives the checkpoint.
+    saturating = with_relative_dry_weight(plain, episodes, index, saturation_g_m2=19.0)
+    reference = (high - low) / b   # a + b * y0 = dry weight / reference
+    s = saturating.architecture.dry_weight_saturation
+    assert s == pytest.approx(reference / 19.0)
+    crop = a + b * y0
+    np.testing.assert_allclose(saturating.predict(x)[:, 0] - now,
+                               -np.expm1(-s * crop) / s * (plain.predict(x)[:, 0] - now),
+                               rtol=1e-3)
+    assert np.max(s * crop) > 0.1   # where the factor is measurably below the linear one
+    save_checkpoint(saturating, tmp_path / 'saturating')
+    assert load_checkpoint(tmp_path / 'saturating').architecture.dry_weight_saturation == s
+    with pytest.raises(ConfigError, match='saturation_g_m2=0.0'):
+        with_relative_dry_weight(plain, episodes, index, saturation_g_m2=0.0)
 
 
 def test_training_lowers_the_loss_deterministically():
