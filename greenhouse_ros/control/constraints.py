@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -127,10 +127,6 @@ class BoundTightening:
         require(self.profile in TIGHTENING_PROFILES, 'profile', self.profile,
                 f'one of {TIGHTENING_PROFILES}')
 
-    def as_dict(self) -> dict[str, Any]:
-        """The fields as JSON values (pairs as lists): what a checkpoint's back-off holds."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
     def describe(self) -> str:
         """One line for a log: each margin from the first stage to the last, the zero ones
         left out ('none' if all are)."""
@@ -144,7 +140,8 @@ class BoundTightening:
             if first or last) or 'none'
 
     def with_values(self, values: Mapping[str, Any], where: str) -> BoundTightening:
-        """A copy with `values` (as_dict's form, any subset of the fields) in place of these.
+        """A copy with `values` (any subset of the fields as JSON holds them: pairs as lists)
+        in place of these.
 
         Raises:
             ConfigError: an unknown field or a value of the wrong kind, named as

@@ -79,7 +79,10 @@ def test_bad_configuration_names_the_field(make, message):
 def test_a_back_off_reads_back_from_its_json_form():
     # A checkpoint carries its back-off as JSON (checkpoints.BACK_OFF): pairs as lists.
     t = BoundTightening(temp_c=(0.22, 0.5), co2_ppm=(15.0, 15.0), temp_high_at_night=False)
-    assert t.with_values(json.loads(json.dumps(t.as_dict())), 'ck') == t
+    every_field = json.loads('{"temp_c": [0.22, 0.5], "rh_pct": [0, 0], "profile": "sqrt", '
+                             '"temp_high_c": [0, 0], "co2_ppm": [15, 15], '
+                             '"temp_high_at_night": false}')
+    assert BoundTightening().with_values(every_field, 'ck') == t
     assert t.with_values({'temp_c': [0.15, 0.5]}, 'ck') == replace(t, temp_c=(0.15, 0.5))
     assert t.with_values({'temp_c': [0, 1]}, 'ck').temp_c == (0.0, 1.0)   # ints are numbers
     assert t.with_values({}, 'ck') == t
