@@ -39,6 +39,7 @@ setup(
             'plant_sim = greenhouse_ros.nodes.plant_sim:main',
             'nmpc_controller = greenhouse_ros.nodes.nmpc_controller:main',
             'metrics_recorder = greenhouse_ros.nodes.metrics_recorder:main',
+            'greenhouse_graph = greenhouse_ros.nodes.greenhouse_graph:main',
         ],
     },
 )

@@ -59,6 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--timeout-s', type=float, default=None,
                         help='give up after this wall time [s] (default: none)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    parser.add_argument('--single-process', action='store_true',
+                        help='the four nodes in one process on one executor (greenhouse_graph, '
+                             'as a component container composes nodes): the same topics, '
+                             'messages and bag, without the delivery between processes')
     parser.add_argument('--executables', choices=EXECUTABLES, default='module',
                         help="how nodes start: 'module' (python -m, this installation) or "
                         "'ament' (lib/greenhouse_ros/<node> of the package's prefix in "
@@ -91,7 +95,25 @@ def _startup_timeout_s(args: argparse.Namespace) -> float:
 
 def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller: str,
                   start: str, run_id: str = '') -> dict[str, list[str]]:
-    """The command line of each node, parameters validated by their config dataclasses."""
+    """The command line of each process: one per node, parameters validated by their config
+    dataclasses; with `--single-process` one, greenhouse_graph, holding the four."""
+    how = getattr(args, 'executables', 'module')
+    ros_args = node_ros_args(args, bag, scenario, controller, start, run_id)
+    if getattr(args, 'single_process', False):
+        sections = [arg for name, node_args in ros_args.items()
+                    for arg in (name, *node_args, '--')]
+        return {GRAPH_PROCESS: [*node_executable(GRAPH_PROCESS, how), *sections]}
+    return {name: [*node_executable(name, how), *node_args]
+            for name, node_args in ros_args.items()}
+
+
+GRAPH_PROCESS = 'greenhouse_graph'
+"""The executable that holds every node in one process (`--single-process`)."""
+
+
+def node_ros_args(args: argparse.Namespace, bag: Path, scenario: str, controller: str,
+                  start: str, run_id: str = '') -> dict[str, list[str]]:
+    """Each node's `--ros-args` section, parameters validated by their config dataclasses."""
     replayer = WeatherReplayerConfig(weather=str(args.weather), start=start,
                                      days=float(args.days), seed=args.seed,
                                      horizon=args.horizon,
@@ -109,15 +131,13 @@ def node_commands(args: argparse.Namespace, bag: Path, scenario: str, controller
                   'plant_sim': {**sim_time, 'run_id': plant.run_id},
                   'nmpc_controller': {**sim_time, **vars(nmpc)},
                   'weather_replayer': vars(replayer)}
-    how = getattr(args, 'executables', 'module')
-    return {name: [*node_executable(name, how), *_ros_args(values)]
-            for name, values in parameters.items()}
+    return {name: _ros_args(values) for name, values in parameters.items()}
 
 
 def node_executable(name: str, how: str = 'module') -> list[str]:
-    """The command that starts node `name`: this installation's module, or the executable
-    that `ros2 run greenhouse_ros <name>` would start (lib/<package>/<name> under the
-    package's prefix in the ament index)."""
+    """The command that starts node (or greenhouse_graph) `name`: this installation's module,
+    or the executable that `ros2 run greenhouse_ros <name>` would start (lib/<package>/<name>
+    under the package's prefix in the ament index)."""
     if how == 'module':
         return [sys.executable, '-m', f'greenhouse_ros.nodes.{name}']
     try:
@@ -187,21 +207,23 @@ def run_graph(args: argparse.Namespace, out: Path, *,
             files.append(log)
             processes[name] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
                                                env=env, stdin=subprocess.DEVNULL)
-        replayer = processes['weather_replayer']
+        # The process that holds the replayer ends when the season is complete.
+        last = GRAPH_PROCESS if GRAPH_PROCESS in processes else 'weather_replayer'
+        replayer = processes[last]
         while replayer.poll() is None:
             for name, p in processes.items():
-                if p.poll() is not None and name != 'weather_replayer':
+                if p.poll() is not None and name != last:
                     raise GraphError(f'{name} exited with {p.returncode}:\n'
                                      f'{_tail(logs / f"{name}.log")}')
             if args.timeout_s is not None and time.monotonic() - t0 > args.timeout_s:
                 raise GraphError(f'the season did not finish within {args.timeout_s:g} s')
             if progress is not None:
-                days = _DAY.findall((logs / 'weather_replayer.log').read_text(errors='replace'))
+                days = _DAY.findall((logs / f'{last}.log').read_text(errors='replace'))
                 progress(float(days[-1]) if days else 0.0)
             time.sleep(0.2)
         if replayer.returncode != 0:
-            raise GraphError(f'weather_replayer exited with {replayer.returncode}:\n'
-                             f'{_tail(logs / "weather_replayer.log")}')
+            raise GraphError(f'{last} exited with {replayer.returncode}:\n'
+                             f'{_tail(logs / f"{last}.log")}')
     finally:
         _stop(processes)
         for f in files:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Callable, TypeVar
+from typing import Callable, Sequence, TypeVar
 
 # The PyPI ROS 2 wheels do not set AMENT_PREFIX_PATH; their share/ lives in this prefix.
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
@@ -45,22 +45,34 @@ N = TypeVar('N', bound=Node)
 
 def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Init, build the node, spin until shutdown or the node finishes; exit code 0 or 2."""
+    return spin_nodes([factory], args)
+
+
+def spin_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
+               done: Callable[[list[Node]], bool] | None = None, timeout_s: float = 0.5) -> int:
+    """Init, build the nodes in order, spin them on one executor until shutdown or `done`
+    (default: a node says it has `finished`; asked at least every `timeout_s`); destroy them
+    in reverse order. Exit code 0, or 2 with the error on stderr when a node cannot start or
+    fails."""
     rclpy.init(args=args)
-    node = None
+    nodes: list[Node] = []
     code = 0
+    finished = done or (lambda ns: any(getattr(n, 'finished', False) for n in ns))
     try:
-        node = factory()
+        for factory in factories:
+            nodes.append(factory())
         executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok() and not getattr(node, 'finished', False):
-            executor.spin_once(timeout_sec=0.5)
+        for node in nodes:
+            executor.add_node(node)
+        while rclpy.ok() and not finished(nodes):
+            executor.spin_once(timeout_sec=timeout_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (GreenhouseError, FileNotFoundError, ParameterException) as error:
         print(f'[ERROR] {error}', file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return code

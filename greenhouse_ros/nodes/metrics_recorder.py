@@ -105,6 +105,14 @@ class MetricsRecorder(Node):
             # Only the next row's inputs are needed: the bag has the rest (memory stays flat).
             self.assembler.forget_before(self.running.rows - 1)
 
+    def recorded_steps(self) -> int:
+        """How many rows (steps 0, 1, ...) the bag holds complete."""
+        return self.running.rows
+
+    def recorded_messages(self) -> int:
+        """How many messages the bag holds so far."""
+        return self.writer.messages
+
     def _publish_metrics(self, step: int) -> None:
         metrics = self.running.metrics()
         values = [metrics[name] for name in contract.METRIC_FIELDS[:-1]]

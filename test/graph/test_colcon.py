@@ -1,5 +1,6 @@
-"""The package as ROS users build it: colcon into a workspace, then the four nodes started from
-its install tree the way `ros2 run greenhouse_ros <node>` resolves them."""
+"""The package as ROS users build it: colcon into a workspace, then the four nodes (or the
+process that holds them all, greenhouse_graph) started from its install tree the way `ros2 run
+greenhouse_ros <executable>` resolves them."""
 
 import json
 import os
@@ -13,6 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 NODES = ('weather_replayer', 'plant_sim', 'nmpc_controller', 'metrics_recorder')
+EXECUTABLES = (*NODES, 'greenhouse_graph')
 pytestmark = pytest.mark.ros
 
 
@@ -34,8 +36,8 @@ def workspace(tmp_path_factory):
 
 def test_the_install_tree_has_what_ros2_run_and_launch_need(workspace):
     prefix = workspace / 'install' / 'greenhouse_ros'
-    for node in NODES:
-        assert os.access(prefix / 'lib' / 'greenhouse_ros' / node, os.X_OK), node
+    for name in EXECUTABLES:
+        assert os.access(prefix / 'lib' / 'greenhouse_ros' / name, os.X_OK), name
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' /
             'greenhouse_ros').is_file()
     share = prefix / 'share' / 'greenhouse_ros'
@@ -53,18 +55,20 @@ def test_a_day_from_the_install_tree_scores_like_the_module_run(workspace, ros_e
     env = dict(ros_env, AMENT_PREFIX_PATH=str(prefix),
                PYTHONPATH=os.pathsep.join([str(site), ros_env.get('PYTHONPATH', '')]))
     scores = {}
-    for how in ('ament', 'module'):
-        out = tmp_path / how
+    for how, layout in (('ament', []), ('module', []), ('ament', ['--single-process'])):
+        out = tmp_path / f'{how}{"".join(layout)}'
         result = subprocess.run([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
                                  '--days', '0.5', '--horizon', '6', '--out', str(out),
-                                 '--executables', how, '--no-figures', '--timeout-s', '300'],
+                                 '--executables', how, '--no-figures', '--timeout-s', '300',
+                                 *layout],
                                 env=env, capture_output=True, text=True, timeout=400)
         assert result.returncode == 0, result.stderr + '\n'.join(
             p.read_text() for p in (out / 'logs').glob('*.log'))
-        scores[how] = json.loads((out / 'scores.json').read_text())
+        scores[out.name] = json.loads((out / 'scores.json').read_text())
     for key in ('epi_hfl_m2', 'dry_matter_g_m2', 'heating_kwh_m2', 'temp_violation_pct'):
-        assert scores['ament'][key] == pytest.approx(scores['module'][key], abs=1e-9), key
-    assert scores['ament']['steps'] == 48
+        for run in ('ament', 'ament--single-process'):
+            assert scores[run][key] == pytest.approx(scores['module'][key], abs=1e-9), (run, key)
+    assert scores['ament']['steps'] == scores['ament--single-process']['steps'] == 48
 
 
 def test_run_starts_the_install_trees_executables(workspace, monkeypatch, tmp_path):
@@ -77,6 +81,12 @@ def test_run_starts_the_install_trees_executables(workspace, monkeypatch, tmp_pa
     for node in NODES:
         assert commands[node][0] == str(prefix / 'lib' / 'greenhouse_ros' / node), node
         assert commands[node][1] == '--ros-args'
+    args = build_parser().parse_args(['run', '--days', '1', '--executables', 'ament',
+                                      '--single-process'])
+    commands = node_commands(args, tmp_path / 'run.mcap', 'synthetic', 'mpc24', '2014-02-09')
+    assert list(commands) == ['greenhouse_graph']
+    assert commands['greenhouse_graph'][:2] == [
+        str(prefix / 'lib' / 'greenhouse_ros' / 'greenhouse_graph'), 'metrics_recorder']
 
 
 def test_ament_executables_name_the_missing_index(ros_env, tmp_path):

@@ -43,12 +43,14 @@ def assert_same_trajectory(graph_run: Trajectory, reference: Trajectory, rows=No
     assert worst_u < 1e-9, f'u differs by {worst_u:.3e}'
 
 
-@pytest.mark.parametrize('days', [1, pytest.param(7, marks=pytest.mark.slow)])
-def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
+@pytest.mark.parametrize('days, layout', [
+    (1, []), (1, ['--single-process']), pytest.param(7, [], marks=pytest.mark.slow)])
+def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days, layout):
+    """A process per node, or the four in one (greenhouse_graph): the same messages and bag."""
     out = tmp_path / 'run'
     result = subprocess.run([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
                              '--days', str(days), '--horizon', '12', '--out', str(out),
-                             '--timeout-s', '400'],
+                             '--timeout-s', '400', *layout],
                             env=ros_env, capture_output=True, text=True, timeout=500)
     assert result.returncode == 0, result.stderr + '\n'.join(
         p.read_text() for p in (out / 'logs').glob('*.log'))
@@ -56,13 +58,16 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
     assert {'run.mcap', 'trajectory.csv', 'scores.json', 'states.png'} <= {
         p.name for p in out.iterdir()}
     bag = read_bag(out / 'run.mcap')
-    # One message per step: N control steps, and N + 1 measured rows (the last one final).
+    # One message per step: N control steps, and N + 1 measured rows (the last one final);
+    # beyond that only step 0 said again at start-up (a node slow to match), to the bit.
     steps = 96 * days
-    for topic in ('/greenhouse/measurement', '/greenhouse/weather', '/clock'):
-        assert bag.counts[topic] == steps + 1, (topic, bag.counts)
-    for topic in ('/greenhouse/control', '/greenhouse/applied_control',
-                  '/greenhouse/weather_forecast', '/greenhouse/controller_status'):
-        assert bag.counts[topic] == steps, (topic, bag.counts)
+    expected = {'/greenhouse/measurement': steps + 1, '/greenhouse/weather': steps + 1,
+                '/greenhouse/control': steps, '/greenhouse/applied_control': steps,
+                '/greenhouse/weather_forecast': steps, '/greenhouse/controller_status': steps}
+    extra = {topic: bag.counts[topic] - n for topic, n in expected.items()}
+    assert min(extra.values()) == 0 and max(extra.values()) <= 3, (extra, bag.counts)
+    assert sum(extra.values()) == bag.trajectory.meta['duplicate_messages'], extra
+    assert 0 <= bag.counts['/clock'] - (steps + 1) == extra['/greenhouse/weather']
     assert_same_trajectory(bag.trajectory, simulate('mpc', days, horizon=12))
     decoded, metrics = Counter(), {}
     with AnyReader([out]) as reader:   # the run's folder is a rosbag2 bag for ROS tools too
@@ -78,10 +83,13 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days):
         if name in final and name != 'rejected_messages':
             assert final[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
     # /diagnostics: one status per node and step, all OK in a clean run.
-    assert bag.counts['/diagnostics'] == 2 * steps + 1
+    assert bag.counts['/diagnostics'] >= 2 * steps + 1
     assert {node: (h.worst.name, sum(h.counts.values())) for node, h in bag.health.items()} \
         == {'nmpc_controller': ('OK', steps), 'plant_sim': ('OK', steps + 1)}
     assert 'health (/diagnostics): nmpc_controller OK, plant_sim OK' in result.stderr
+    logs = {p.stem for p in (out / 'logs').glob('*.log')}
+    assert logs == ({'greenhouse_graph'} if layout else
+                    {'weather_replayer', 'plant_sim', 'nmpc_controller', 'metrics_recorder'})
     scores = json.loads((out / 'scores.json').read_text())
     assert scores['steps'] == steps and scores['controller'] == 'mpc12'
     csv = Trajectory.read_csv(out / 'trajectory.csv')
@@ -237,16 +245,20 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
         assert 'messages rejected' in bag.health[node].first_worst
 
 
-@pytest.mark.parametrize('sig, code', [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize('sig, code, layout', [
+    (signal.SIGINT, 130, []), (signal.SIGTERM, 143, []),
+    (signal.SIGTERM, 143, ['--single-process'])])
 def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_path,
-                                                                  sigint_default, sig, code):
-    """SIGINT (Ctrl-C) and SIGTERM (kill, a service manager) stop the graph alike."""
+                                                                  sigint_default, sig, code,
+                                                                  layout):
+    """SIGINT (Ctrl-C) and SIGTERM (kill, a service manager) stop the graph alike, in one
+    process or four."""
     out = tmp_path / 'cut'
     run = subprocess.Popen([executable('greenhouse-ros'), 'run', '--controller', 'mpc',
-                            '--days', '5', '--horizon', '8', '--out', str(out)],
+                            '--days', '5', '--horizon', '8', '--out', str(out), *layout],
                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True, preexec_fn=sigint_default)
-    log = out / 'logs' / 'weather_replayer.log'
+    log = out / 'logs' / f'{"greenhouse_graph" if layout else "weather_replayer"}.log'
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and 'day 1 of 5' not in (
             log.read_text() if log.exists() else ''):
@@ -266,32 +278,36 @@ def test_sigint_leaves_a_bag_the_scorer_reads_up_to_the_last_step(ros_env, tmp_p
 
 
 @pytest.mark.parametrize('node', ['weather_replayer', 'plant_sim', 'nmpc_controller',
-                                  'metrics_recorder'])
+                                  'metrics_recorder', 'greenhouse_graph'])
 def test_a_node_killed_mid_run_fails_the_run_by_name_and_its_bag_still_scores(ros_env, tmp_path,
                                                                               node):
     """kill -9 of any node: `run` exits 2 naming it; the recorder, stopped cleanly, finalises
-    the bag, and a recorder killed itself leaves every complete chunk (256 KiB, about 640
-    steps) for --allow-truncated."""
+    the bag, and a recorder killed itself (or with the process of all four, greenhouse_graph,
+    `run --single-process`) leaves every complete chunk (256 KiB, about 640 steps) for
+    --allow-truncated."""
     out = tmp_path / 'killed'
+    single = node == 'greenhouse_graph'
+    days = 30 if single else 10   # one process runs a thermostat day in ~0.3 s: room to kill
     run = subprocess.Popen([executable('greenhouse-ros'), 'run', '--controller', 'rule',
-                            '--days', '10', '--out', str(out), '--no-figures'], env=ros_env,
+                            '--days', str(days), '--out', str(out), '--no-figures',
+                            *(['--single-process'] if single else [])], env=ros_env,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    log = out / 'logs' / 'weather_replayer.log'
+    log = out / 'logs' / f'{node if single else "weather_replayer"}.log'
     deadline = time.monotonic() + 180
-    while 'day 8 of 10' not in (log.read_text() if log.exists() else ''):
+    while f'day 8 of {days}' not in (log.read_text() if log.exists() else ''):
         assert time.monotonic() < deadline and run.poll() is None, run.stderr
         time.sleep(0.1)
     os.kill(child_pid(run.pid, node), signal.SIGKILL)
     _, stderr = run.communicate(timeout=120)
     assert run.returncode == 2 and f'{node} exited with -9' in stderr, stderr
-    killed_recorder = node == 'metrics_recorder'
+    killed_recorder = node in ('metrics_recorder', 'greenhouse_graph')
     if killed_recorder:
         with pytest.raises(BagFormatError, match='truncated or corrupt'):
             read_bag(out / 'run.mcap')
     bag = read_bag(out / 'run.mcap', allow_truncated=killed_recorder)
     assert bag.truncated == killed_recorder
-    assert 600 <= bag.trajectory.steps < 960
-    assert_same_trajectory(bag.trajectory, simulate('rule', 10), rows=len(bag.trajectory))
+    assert 600 <= bag.trajectory.steps < 96 * days
+    assert_same_trajectory(bag.trajectory, simulate('rule', days), rows=len(bag.trajectory))
 
 
 def test_real_time_mode_keeps_the_last_control_when_the_controller_is_late(graph, tmp_path):

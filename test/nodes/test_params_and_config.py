@@ -110,3 +110,48 @@ def test_the_controller_node_logs_the_back_off_it_plans_with(capfd):
         rclpy.shutdown(context=context)
     assert ('lstm6: model lstm, horizon 6, backend casadi, back-off Tmin +0.15->0.5 °C, '
             'RH max -0.5->1 %') in capfd.readouterr().err
+
+
+def test_single_process_run_gives_greenhouse_graph_each_nodes_own_parameters(tmp_path):
+    from greenhouse_ros.cli.main import build_parser
+    from greenhouse_ros.cli.run import GRAPH_PROCESS, node_commands
+    from greenhouse_ros.nodes.greenhouse_graph import parse_nodes
+    parse = build_parser().parse_args
+    separate = node_commands(parse(['run', '--days', '2']), tmp_path / 'run.mcap', 'synthetic',
+                             'mpc24', '', 'r1')
+    single = node_commands(parse(['run', '--days', '2', '--single-process']),
+                           tmp_path / 'run.mcap', 'synthetic', 'mpc24', '', 'r1')
+    assert list(single) == [GRAPH_PROCESS]
+    assert single[GRAPH_PROCESS][:3] == [separate['plant_sim'][0], '-m',
+                                         'greenhouse_ros.nodes.greenhouse_graph']
+    specs = parse_nodes(single[GRAPH_PROCESS][3:])
+    assert [s.name for s in specs] == list(separate)   # the recorder first, the replayer last
+    for spec in specs:   # exactly what the node's own process gets after its executable
+        assert spec.cli_args == separate[spec.name][3:], spec.name
+
+
+def test_greenhouse_graph_parses_sections_and_refuses_unknown_or_repeated_nodes():
+    from greenhouse_ros.nodes.greenhouse_graph import NODES, parse_nodes
+    assert [s.name for s in parse_nodes([])] == list(NODES)
+    assert all(s.cli_args == [] for s in parse_nodes([]))
+    specs = parse_nodes(['plant_sim', '--ros-args', '-p', 'run_id:=r1', '--', 'weather_replayer',
+                         '--ros-args', '-p', 'days:=2.0', '--ros-args', '-r', 'a:=b'])
+    assert [(s.name, s.cli_args) for s in specs] == [
+        ('plant_sim', ['--ros-args', '-p', 'run_id:=r1']),
+        ('weather_replayer', ['--ros-args', '-p', 'days:=2.0', '-r', 'a:=b'])]
+    with pytest.raises(ConfigError, match="node='plant'"):
+        parse_nodes(['plant'])
+    with pytest.raises(ConfigError, match="node='plant_sim' given twice"):
+        parse_nodes(['plant_sim', '--ros-args', '-p', 'x:=1', '--', 'plant_sim'])
+    with pytest.raises(ConfigError, match='--ros-args before any node'):
+        parse_nodes(['--ros-args', '-p', 'x:=1'])
+
+
+@pytest.mark.ros
+def test_greenhouse_graph_refuses_an_unknown_node_by_name():
+    import subprocess
+    import sys
+    result = subprocess.run([sys.executable, '-m', 'greenhouse_ros.nodes.greenhouse_graph',
+                             'plant_sim', 'planner'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "node='planner': expected one of metrics_recorder, plant_sim" in result.stderr
