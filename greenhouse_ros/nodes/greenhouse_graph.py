@@ -115,13 +115,15 @@ class _SeasonDone:
         self.finished_at: float | None = None
         self.messages = -1
         self.quiet_since = 0.0
+        self.nodes: dict[str, Node] | None = None
 
     def __call__(self, nodes: list[Node]) -> bool:
-        by_name = {node.get_name(): node for node in nodes}
-        replayer = by_name.get('weather_replayer')
+        if self.nodes is None:   # asked after every callback: look the nodes up once
+            self.nodes = {node.get_name(): node for node in nodes}
+        replayer = self.nodes.get('weather_replayer')
         if replayer is None or not getattr(replayer, 'finished', False):
             return False
-        recorder = by_name.get('metrics_recorder')
+        recorder = self.nodes.get('metrics_recorder')
         if recorder is None:
             return True
         now = time.monotonic()
