@@ -2,16 +2,17 @@
 
 What a ROS 2 component container does for C++ components, for these rclpy nodes: each node
 keeps its name, parameters, topics and QoS, but messages between them stay inside one process
-(Fast DDS delivers within a participant without the shared-memory transport), and no message
-waits for another process to be scheduled. `run --single-process` starts the whole graph this
-way; `python bench/bench_soak.py` measures what it saves.
+(Fast DDS's intra-process delivery, on by default, hands them to the reader without a
+transport), and no message waits for another process to be scheduled. `run --single-process`
+starts the whole graph this way; `python bench/bench_soak.py` measures what it saves.
 
 Usage: greenhouse_graph [NODE [--ros-args ARG ... [--]] ...]
 Each NODE (weather_replayer, plant_sim, nmpc_controller, metrics_recorder; default all four)
 takes the `--ros-args` section that follows it, ended by `--` or the next node, e.g.
   greenhouse_graph plant_sim --ros-args -p use_sim_time:=true -- weather_replayer
 It spins until the replayer's season is complete and, where the recorder is in the process,
-the recorder holds the season's last step; or until SIGINT / SIGTERM.
+the recorder holds the season's last step and has then been quiet for QUIET_S; or until
+SIGINT / SIGTERM.
 """
 
 from __future__ import annotations
@@ -60,13 +61,12 @@ def parse_nodes(argv: list[str]) -> list[NodeSpec]:
     in_ros_args = False
     for arg in argv:
         if in_ros_args:
-            if arg == '--':
-                in_ros_args = False
-            elif arg == '--ros-args':
+            if arg == '--ros-args':
                 continue   # a second section of the same node
-            else:
+            if arg != '--' and arg not in NODES:   # no ROS argument is a bare node name
                 specs[-1].ros_args.append(arg)
-            continue
+                continue
+            in_ros_args = False   # `--` or the next node ends the section
         if arg == '--ros-args':
             if not specs:
                 raise ConfigError('greenhouse_graph: --ros-args before any node; name the node '

@@ -135,10 +135,12 @@ def test_greenhouse_graph_parses_sections_and_refuses_unknown_or_repeated_nodes(
     assert [s.name for s in parse_nodes([])] == list(NODES)
     assert all(s.cli_args == [] for s in parse_nodes([]))
     specs = parse_nodes(['plant_sim', '--ros-args', '-p', 'run_id:=r1', '--', 'weather_replayer',
-                         '--ros-args', '-p', 'days:=2.0', '--ros-args', '-r', 'a:=b'])
-    assert [(s.name, s.cli_args) for s in specs] == [
+                         '--ros-args', '-p', 'days:=2.0', '--ros-args', '-r', 'a:=b',
+                         'nmpc_controller', '--ros-args', '-p', 'model:=rule', 'metrics_recorder'])
+    assert [(s.name, s.cli_args) for s in specs] == [   # a section ends at `--` or a node name
         ('plant_sim', ['--ros-args', '-p', 'run_id:=r1']),
-        ('weather_replayer', ['--ros-args', '-p', 'days:=2.0', '-r', 'a:=b'])]
+        ('weather_replayer', ['--ros-args', '-p', 'days:=2.0', '-r', 'a:=b']),
+        ('nmpc_controller', ['--ros-args', '-p', 'model:=rule']), ('metrics_recorder', [])]
     with pytest.raises(ConfigError, match="node='plant'"):
         parse_nodes(['plant'])
     with pytest.raises(ConfigError, match="node='plant_sim' given twice"):
