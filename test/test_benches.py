@@ -78,16 +78,25 @@ def test_latency_bench_times_round_trips_between_two_processes():
 
 
 @pytest.mark.ros
-def test_soak_bench_samples_every_node_and_compares_the_loops():
+def test_soak_bench_samples_every_process_of_both_layouts_and_compares_the_loops():
     result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '3',
                              '--controller', 'rule'], capture_output=True, text=True,
                             timeout=600)
     assert result.returncode == 0, result.stderr
-    rows = [line for line in result.stdout.splitlines() if line.startswith('| ')][1:]
-    assert [row.split(' | ')[0].strip('| ') for row in rows] == [
-        'weather_replayer', 'plant_sim', 'nmpc_controller', 'metrics_recorder']
+    cells = [[c.strip() for c in line.strip('|').split('|')]
+             for line in result.stdout.splitlines() if line.startswith('| ')]
+    processes = [c[:2] for c in cells if c[0] in ('processes', 'single-process')]
+    assert processes == [['processes', 'weather_replayer'], ['processes', 'plant_sim'],
+                         ['processes', 'nmpc_controller'], ['processes', 'metrics_recorder'],
+                         ['single-process', 'greenhouse_graph']]
     assert 'not sampled' not in result.stdout
-    assert 'trajectories agree' in result.stdout and 'ratio graph / in-process' in result.stdout
+    loops = {c[0]: c for c in cells if c[0].startswith(('in-process', 'graph'))}
+    assert list(loops) == ['in-process (simulate)', 'graph, processes', 'graph, single-process']
+    assert loops['in-process (simulate)'][3] == '1.00'
+    for layout in ('graph, processes', 'graph, single-process'):   # each its own ratio
+        # (wall times print to the second, so a 3-day ratio cannot be checked from them)
+        assert float(loops[layout][1]) > 0 and float(loops[layout][3]) > 0, loops[layout]
+        assert loops[layout][5].startswith('agrees'), loops[layout]
 
 
 def test_the_soak_bench_counts_a_node_that_exited_as_ended_not_as_an_error():
