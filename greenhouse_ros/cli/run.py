@@ -182,8 +182,9 @@ def new_run_id() -> str:
 
 
 def run_graph(args: argparse.Namespace, out: Path, *,
-              progress: Callable[[float], None] | None = None) -> Path:
-    """Run the season through the graph; returns the bag path. Raises GraphError."""
+              progress: Callable[[float], None] | None = None) -> tuple[Path, int]:
+    """Run the season through the graph; returns the bag path and the season's steps.
+    Raises GraphError."""
     weather = make_weather(args.weather, start=args.start, days=args.days, seed=args.seed)
     scenario = scenario_name(weather)
     start = f'{weather.start:%Y-%m-%d}' if weather.start else ''
@@ -228,7 +229,7 @@ def run_graph(args: argparse.Namespace, out: Path, *,
         _stop(processes)
         for f in files:
             f.close()
-    return bag
+    return bag, len(weather)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -243,7 +244,7 @@ def main(args: argparse.Namespace) -> int:
         def progress(days: float) -> None:
             bar.update(days - bar.n)
         t0 = time.monotonic()
-        bag_path = run_graph(args, out, progress=progress)
+        bag_path, steps = run_graph(args, out, progress=progress)
         wall_s = time.monotonic() - t0
     bag = read_bag(bag_path)
     trajectory = bag.trajectory
@@ -256,4 +257,7 @@ def main(args: argparse.Namespace) -> int:
     print(f'health (/diagnostics): {bag.health_line() or "none recorded"}', file=sys.stderr)
     print(f'{trajectory.steps} steps through the graph (run {trajectory.meta["run_id"]}) in '
           f'{wall_s:.1f} s; wrote {out}/', file=sys.stderr)
+    if trajectory.steps != steps:   # every node exited 0, but the bag is what counts
+        raise GraphError(f"the bag holds {trajectory.steps} of the season's {steps} steps "
+                         f'(the files in {out}/ score those; see {out}/logs/)')
     return 0

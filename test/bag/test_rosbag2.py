@@ -137,3 +137,27 @@ def test_a_folder_that_holds_another_bag_is_refused_before_recording(tmp_path):
 def test_a_folder_without_metadata_is_not_a_bag(tmp_path):
     with pytest.raises(FileNotFoundError, match='without metadata.yaml'):
         read_bag(tmp_path)
+
+
+def test_run_exits_2_when_the_bag_holds_fewer_steps_than_the_season(
+        tmp_path, monkeypatch, capsys):
+    """Every node exiting 0 is not taken as a complete season: `run` counts the bag's steps,
+    writes what it holds, and fails naming the shortfall."""
+    from greenhouse_ros.cli import main as cli
+    from greenhouse_ros.cli import run as run_cli
+
+    def short_season(args, out, *, progress=None):
+        write_small_bag(out / 'run.mcap', steps=3)
+        return out / 'run.mcap', 96
+    monkeypatch.setattr(run_cli, 'run_graph', short_season)
+    out = tmp_path / 'short'
+    assert cli.main(['run', '--days', '1', '--no-figures', '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "the bag holds 3 of the season's 96 steps" in err, err
+    assert {'trajectory.csv', 'scores.json'} <= {p.name for p in out.iterdir()}
+
+    def full_season(args, out, *, progress=None):
+        write_small_bag(out / 'run.mcap', steps=3)
+        return out / 'run.mcap', 3
+    monkeypatch.setattr(run_cli, 'run_graph', full_season)
+    assert cli.main(['run', '--days', '1', '--no-figures', '--out', str(tmp_path / 'full')]) == 0
