@@ -177,8 +177,8 @@ def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64
     return dims, data
 
 
-def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
-           data_offset: int = 0) -> Sample:
+def decode(topic: Topic, dims: Sequence[Dimension],
+           data: Sequence[float] | NDArray[np.float64], data_offset: int = 0) -> Sample:
     """Check a message against the contract and return its step and values.
 
     Raises:
@@ -205,8 +205,8 @@ def decode(topic: Topic, dims: Sequence[Dimension], data: Sequence[float],
     step = float(table[0, 0])
     if not (math.isfinite(step) and step >= 0 and step == int(step)):
         raise ContractError(f'{topic.name}: step={step!r} is not a step number')
-    expected_steps = step + np.arange(rows)
-    if not np.array_equal(table[:, 0], expected_steps):
+    # (a single row's step is the one just checked: no comparison needed)
+    if rows > 1 and not np.array_equal(table[:, 0], step + np.arange(rows)):
         raise ContractError(f'{topic.name}: row steps {table[:, 0].tolist()} are not '
                             f'consecutive from {int(step)}')
     values = table[:, 1:]

@@ -1,5 +1,10 @@
 """Float64MultiArray <-> contract samples, and diagnostics as DiagnosticArray: the only place
-that builds or reads those messages."""
+that builds or reads those messages.
+
+The nodes publish and take the contract's topics as CDR bytes (`to_cdr`, `from_cdr`, through
+bag/cdr.py) rather than as rclpy messages: the same bytes on the wire at a fraction of the
+Python work per message. `to_msg` and `from_msg` are the same contract as messages, for code
+that holds an rclpy message (your own node, the tests' strangers)."""
 
 from __future__ import annotations
 
@@ -12,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from greenhouse_ros.bag import contract
+from greenhouse_ros.bag import cdr, contract
 from greenhouse_ros.bag.contract import Sample, Topic
 from greenhouse_ros.diagnostics import Diagnostic, HARDWARE_ID
 
@@ -39,6 +44,23 @@ def from_msg(topic: Topic, msg: Float64MultiArray, run_id: str) -> Sample:
     dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
     sample = contract.decode(topic, dims, msg.data, msg.layout.data_offset)
     return contract.require_run(topic, sample, run_id)
+
+
+def to_cdr(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64],
+           run_id: str) -> bytes:
+    """The serialized message of `topic` for step k, naming run `run_id`: `to_msg`'s bytes."""
+    return cdr.encode(*contract.encode(topic, step, values, run_id))
+
+
+def from_cdr(topic: Topic, data: bytes, run_id: str) -> Sample:
+    """`from_msg` of a serialized message (a raw subscription's bytes).
+
+    Raises:
+        ContractError: as from_msg, and for bytes that are no Float64MultiArray.
+    """
+    dims, values, data_offset = cdr.decode(data, topic.name)
+    return contract.require_run(topic, contract.decode(topic, dims, values, data_offset),
+                                run_id)
 
 
 def to_diagnostic_array(step: int, diagnostics: Sequence[Diagnostic], run_id: str, *,

@@ -15,17 +15,16 @@ from typing import Any, Callable
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from greenhouse_ros import __version__
-from greenhouse_ros.bag import BagWriter, contract, TrajectoryAssembler
+from greenhouse_ros.bag import BagWriter, cdr, contract, TrajectoryAssembler
 from greenhouse_ros.bag.contract import Topic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import MetricsRecorderConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
+from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.scores.metrics import RunningScores
@@ -76,18 +75,26 @@ class MetricsRecorder(Node):
     def _callback(self, topic: Topic) -> Callable[[bytes], None]:
         return lambda data: self._on_message(topic, data)
 
+    # The bag stores the bytes as they came; only the time stamp is read from them here (the
+    # scorer reads the rest).
     def _on_clock(self, data: bytes) -> None:
-        clock = deserialize_message(data, Clock).clock
-        self.writer.write(contract.CLOCK_TOPIC, data, clock.sec * 10 ** 9 + clock.nanosec)
+        self._write_stamped(contract.CLOCK_TOPIC, data)
 
     def _on_diagnostics(self, data: bytes) -> None:
-        stamp = deserialize_message(data, DiagnosticArray).header.stamp
-        self.writer.write(contract.DIAGNOSTICS_TOPIC, data, stamp.sec * 10 ** 9 + stamp.nanosec)
+        self._write_stamped(contract.DIAGNOSTICS_TOPIC, data)
+
+    def _write_stamped(self, topic: str, data: bytes) -> None:
+        try:
+            stamp_ns = cdr.stamp_ns(data, topic)
+        except ContractError as error:
+            self.assembler.rejected += 1
+            self.rejections.report(topic, error)
+            stamp_ns = 0   # logged at the season start, as other messages without a step
+        self.writer.write(topic, data, stamp_ns)
 
     def _on_message(self, topic: Topic, data: bytes) -> None:
-        msg = deserialize_message(data, Float64MultiArray)
         try:
-            sample = from_msg(topic, msg, self.config.run_id)
+            sample = from_cdr(topic, data, self.config.run_id)
         except ContractError as error:
             self.assembler.rejected += 1
             self.rejections.report(topic.name, error)
@@ -116,10 +123,10 @@ class MetricsRecorder(Node):
     def _publish_metrics(self, step: int) -> None:
         metrics = self.running.metrics()
         values = [metrics[name] for name in contract.METRIC_FIELDS[:-1]]
-        msg = to_msg(contract.METRICS, step, [*values, float(self.assembler.rejected)],
-                     self.config.run_id)
-        self._metrics_pub.publish(msg)
-        self.writer.write(contract.METRICS.name, serialize_message(msg), int(step * 900e9))
+        data = to_cdr(contract.METRICS, step, [*values, float(self.assembler.rejected)],
+                      self.config.run_id)
+        self._metrics_pub.publish(data)
+        self.writer.write(contract.METRICS.name, data, int(step * 900e9))
 
     def destroy_node(self) -> None:
         self.writer.close()

@@ -22,7 +22,7 @@ from greenhouse_ros.diagnostics import controller_diagnostic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import CONTROLLER_OF_MODEL, NMPCControllerConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, Rejections, to_diagnostic_array, to_msg
+from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr, to_diagnostic_array
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_controller, NEURAL
@@ -53,7 +53,7 @@ class NMPCController(Node):
         self._rejected_before = 0   # rejections counted up to the previous decision
         for topic in _INPUTS:
             self.create_subscription(Float64MultiArray, topic.name, self._callback(topic),
-                                     _qos.SUBSCRIBE)
+                                     _qos.SUBSCRIBE, raw=True)
         neural = ''
         if c.model in NEURAL:   # which back-off: the checkpoint's own or NEURAL_MPC's
             primary = getattr(self.controller, 'primary', None)
@@ -66,12 +66,12 @@ class NMPCController(Node):
     def _answer_publishers(self) -> tuple[Any, ...]:
         return self._control_pub, self._status_pub, self._diagnostics_pub
 
-    def _callback(self, topic: Topic) -> Callable[[Float64MultiArray], None]:
-        return lambda msg: self._on_input(topic, msg)
+    def _callback(self, topic: Topic) -> Callable[[bytes], None]:
+        return lambda data: self._on_input(topic, data)
 
-    def _on_input(self, topic: Topic, msg: Float64MultiArray) -> None:
+    def _on_input(self, topic: Topic, data: bytes) -> None:
         try:
-            sample = from_msg(topic, msg, self.config.run_id)
+            sample = from_cdr(topic, data, self.config.run_id)
         except ContractError as error:
             self.rejections.report(topic.name, error)
             return
@@ -96,8 +96,8 @@ class NMPCController(Node):
         rejected, self._rejected_before = (self.rejections.total - self._rejected_before,
                                            self.rejections.total)
         run = self.config.run_id
-        outputs = (to_msg(contract.CONTROL, k, u, run),
-                   to_msg(contract.CONTROLLER_STATUS, k, [status.solve_time_s, status.iterations,
+        outputs = (to_cdr(contract.CONTROL, k, u, run),
+                   to_cdr(contract.CONTROLLER_STATUS, k, [status.solve_time_s, status.iterations,
                                                           float(status.ok), fallback,
                                                           float(bool(status.warning))], run),
                    to_diagnostic_array(k, [controller_diagnostic(

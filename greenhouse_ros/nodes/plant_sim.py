@@ -21,7 +21,7 @@ from greenhouse_ros.diagnostics import plant_diagnostic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import PlantSimConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, Rejections, to_diagnostic_array, to_msg
+from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr, to_diagnostic_array
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.plant import VanHentenPlant
@@ -51,15 +51,16 @@ class PlantSim(Node):
             Float64MultiArray, contract.APPLIED_CONTROL.name, _qos.PUBLISH)
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, contract.DIAGNOSTICS_TOPIC, _qos.PUBLISH)
+        # Raw: the contract's messages are read from their CDR bytes (nodes/_messages.py).
         self.create_subscription(Float64MultiArray, contract.WEATHER.name, self._on_weather,
-                                 _qos.SUBSCRIBE)
+                                 _qos.SUBSCRIBE, raw=True)
         self.create_subscription(Float64MultiArray, contract.CONTROL.name, self._on_control,
-                                 _qos.SUBSCRIBE)
+                                 _qos.SUBSCRIBE, raw=True)
         self.get_logger().info(f'van Henten plant from x0={self._x.tolist()}')
 
-    def _on_weather(self, msg: Float64MultiArray) -> None:
+    def _on_weather(self, data: bytes) -> None:
         try:
-            sample = from_msg(contract.WEATHER, msg, self.config.run_id)
+            sample = from_cdr(contract.WEATHER, data, self.config.run_id)
         except ContractError as error:
             return self.rejections.report(contract.WEATHER.name, error)
         k = sample.step
@@ -89,16 +90,16 @@ class PlantSim(Node):
 
     def _publish(self, k: int) -> None:
         run = self.config.run_id
-        self._measurement_pub.publish(to_msg(contract.MEASUREMENT, k, self.plant.output(self._x),
+        self._measurement_pub.publish(to_cdr(contract.MEASUREMENT, k, self.plant.output(self._x),
                                              run))
-        self._state_pub.publish(to_msg(contract.STATE, k, self._x, run))
+        self._state_pub.publish(to_cdr(contract.STATE, k, self._x, run))
         self._diagnostics_pub.publish(self._health)
         if self._applied_step == k:
-            self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u, run))
+            self._applied_pub.publish(to_cdr(contract.APPLIED_CONTROL, k, self._u, run))
 
-    def _on_control(self, msg: Float64MultiArray) -> None:
+    def _on_control(self, data: bytes) -> None:
         try:
-            sample = from_msg(contract.CONTROL, msg, self.config.run_id)
+            sample = from_cdr(contract.CONTROL, data, self.config.run_id)
         except ContractError as error:
             return self.rejections.report(contract.CONTROL.name, error)
         if sample.step != self._step or self._applied_step == self._step:
@@ -114,7 +115,7 @@ class PlantSim(Node):
 
     def _acknowledge(self, k: int) -> None:
         self._applied_step = k
-        self._applied_pub.publish(to_msg(contract.APPLIED_CONTROL, k, self._u,
+        self._applied_pub.publish(to_cdr(contract.APPLIED_CONTROL, k, self._u,
                                          self.config.run_id))
 
 

@@ -18,7 +18,7 @@ from greenhouse_ros.bag import contract
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import parse_start, WeatherReplayerConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_msg, Rejections, to_msg
+from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_weather, scenario_name
@@ -57,10 +57,11 @@ class WeatherReplayer(Node):
                                                   _qos.PUBLISH)
         self._forecast_pub = self.create_publisher(Float64MultiArray, contract.FORECAST.name,
                                                    _qos.PUBLISH)
+        # Raw: the contract's messages are read from their CDR bytes (nodes/_messages.py).
         self.create_subscription(Float64MultiArray, contract.APPLIED_CONTROL.name,
-                                 self._on_applied_control, _qos.SUBSCRIBE)
+                                 self._on_applied_control, _qos.SUBSCRIBE, raw=True)
         self.create_subscription(Float64MultiArray, contract.MEASUREMENT.name,
-                                 self._on_measurement, _qos.SUBSCRIBE)
+                                 self._on_measurement, _qos.SUBSCRIBE, raw=True)
         self._started_at = time.monotonic()
         # Lock-step polls for start-up and lost messages; real time starts a step per tick.
         period = 0.1 if c.real_time_factor == 0 else self.weather.step_s / c.real_time_factor
@@ -76,10 +77,10 @@ class WeatherReplayer(Node):
         stamp = Time(sec=int(k * self.weather.step_s), nanosec=0)
         self._clock_pub.publish(Clock(clock=stamp))
         run = self.config.run_id
-        self._weather_pub.publish(to_msg(contract.WEATHER, k, self.weather.forecast(k, 1)[0],
+        self._weather_pub.publish(to_cdr(contract.WEATHER, k, self.weather.forecast(k, 1)[0],
                                          run))
         if k < self.steps:   # the final step is measured, not controlled: no forecast for it
-            self._forecast_pub.publish(to_msg(contract.FORECAST, k,
+            self._forecast_pub.publish(to_cdr(contract.FORECAST, k,
                                               self.weather.forecast(k, self.config.horizon),
                                               run))
         if not again and (k % 96 == 0 or k == self.steps):
@@ -119,18 +120,18 @@ class WeatherReplayer(Node):
                                    f'{c.step_timeout_s:g} s: publishing it again')
             self._publish_step(self._step)
 
-    def _on_applied_control(self, msg: Float64MultiArray) -> None:
+    def _on_applied_control(self, data: bytes) -> None:
         try:
-            sample = from_msg(contract.APPLIED_CONTROL, msg, self.config.run_id)
+            sample = from_cdr(contract.APPLIED_CONTROL, data, self.config.run_id)
         except ContractError as error:
             self.rejections.report(contract.APPLIED_CONTROL.name, error)
             return
         if self.config.real_time_factor == 0 and sample.step == self._step < self.steps:
             self._publish_step(self._step + 1)
 
-    def _on_measurement(self, msg: Float64MultiArray) -> None:
+    def _on_measurement(self, data: bytes) -> None:
         try:
-            sample = from_msg(contract.MEASUREMENT, msg, self.config.run_id)
+            sample = from_cdr(contract.MEASUREMENT, data, self.config.run_id)
         except ContractError:
             return   # the controller and the recorder report bad measurements
         self._measured = max(self._measured, sample.step)

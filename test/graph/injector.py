@@ -12,12 +12,13 @@ the graph's nodes, whose run is RUN, must ignore.
 """
 
 import math
+import struct
 import sys
 import time
 
 import numpy as np
 
-from greenhouse_ros.bag import contract
+from greenhouse_ros.bag import cdr, contract
 
 TOPICS = (contract.WEATHER, contract.FORECAST, contract.MEASUREMENT, contract.CONTROL,
           contract.APPLIED_CONTROL)
@@ -86,7 +87,20 @@ KINDS = {   # name: (topic -> (dims, data, data_offset)), the error it must rais
 }
 
 
+RAW_KINDS = {   # name: (topic -> CDR bytes that are no Float64MultiArray), the error it must raise
+    'truncated payload': (lambda t: cdr.encode(*_valid(t))[:-5], 'holds fewer than the'),
+    'parameter-list encapsulation': (lambda t: b'\x00\x03\x00\x00' + cdr.encode(*_valid(t))[4:],
+                                     "CDR encapsulation '00030000'"),
+    'forged sequence length': (lambda t: b'\x00\x01\x00\x00' + struct.pack('<I', 10 ** 9),
+                               'layout says 1000000000 dimensions'),
+}
+"""Sent as raw bytes (rclpy's typed subscription cannot even take these)."""
+
+
 def build(kind, topic):
+    """The message (or, for RAW_KINDS, the bytes) of `kind` on `topic`."""
+    if kind in RAW_KINDS:
+        return RAW_KINDS[kind][0](topic)
     return _message(*KINDS[kind][0](topic))
 
 
@@ -109,8 +123,8 @@ def main(seconds: float) -> int:
     latched = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     publishers = [(topic, node.create_publisher(Float64MultiArray, topic.name, qos))
                   for topic in TOPICS for qos in (100, latched)]
-    messages = {(kind, topic.name): build(kind, topic) for kind in KINDS for topic in TOPICS}
-    kinds = list(KINDS)
+    kinds = [*KINDS, *RAW_KINDS]
+    messages = {(kind, topic.name): build(kind, topic) for kind in kinds for topic in TOPICS}
     sent, rounds, end = 0, 0, time.monotonic() + seconds
     forged, seen_steps = 0, set()
 

@@ -4,6 +4,7 @@ from collections import Counter
 from datetime import datetime
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from greenhouse_ros.bag import BagFormatError, BagRunError, BagWriter, contract, read_bag
+from greenhouse_ros.bag import BagFormatError, BagRunError, BagWriter, cdr, contract, read_bag
 from greenhouse_ros.bag.contract import ForeignMessageError
 from greenhouse_ros.closed_loop import run_closed_loop, Trajectory
 from greenhouse_ros.diagnostics import Level
@@ -169,7 +170,7 @@ def test_a_plant_that_starts_after_step_0_still_hears_it(graph, tmp_path):
 
 
 def test_the_injectors_kinds_each_break_the_contract_their_own_way():
-    """The stranger's 18 kinds, decoded offline: each refused with its own reason on every
+    """The stranger's 21 kinds, decoded offline: each refused with its own reason on every
     input topic, but the foreign step, which is valid (and only foreign to the season); its
     forgeries of the current step are valid but of another run (or of none)."""
     assert len(injector.KINDS) >= 15
@@ -183,6 +184,10 @@ def test_the_injectors_kinds_each_break_the_contract_their_own_way():
             with pytest.raises(ContractError) as refused:
                 contract.decode(topic, dims, data, offset)
             assert reason in str(refused.value), (kind, topic.name, str(refused.value))
+    for kind, (make, reason) in injector.RAW_KINDS.items():   # bytes: refused before the contract
+        for topic in injector.TOPICS:
+            with pytest.raises(ContractError, match=f'^{topic.name}: .*{re.escape(reason)}'):
+                cdr.decode(make(topic), topic.name)
     for kind, run_id in injector.FORGERIES.items():
         for topic in injector.TOPICS:
             sample = contract.decode(topic, *injector._valid(topic, 7, run_id))
@@ -192,7 +197,7 @@ def test_the_injectors_kinds_each_break_the_contract_their_own_way():
 
 
 def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(graph, tmp_path):
-    """18 kinds of bad or foreign message on every input topic before and during a season,
+    """21 kinds of bad or foreign message on every input topic before and during a season,
     and valid, plausible forgeries of every step the graph reaches (of no run, of another):
     the bag's trajectory and scores are simulate's, bit for bit."""
     bag_path = tmp_path / 'dirty.mcap'
@@ -226,8 +231,9 @@ def test_bad_messages_on_every_input_topic_are_rejected_and_the_run_completes(gr
     plant_log, controller_log = graph.log('plant_sim'), graph.log('nmpc_controller')
     named = [fault_kind(line) for line in plant_log.splitlines()
              if 'dropped: /greenhouse/control: ' in line]
-    for kind, (_, reason) in injector.KINDS.items():   # the first of each kind is named
-        if reason is not None:   # (kinds that differ only in numbers are one kind)
+    # The first of each kind is named (kinds that differ only in numbers are one kind).
+    for kind, (_, reason) in [*injector.KINDS.items(), *injector.RAW_KINDS.items()]:
+        if reason is not None:
             assert any(fault_kind(reason) in line for line in named), kind
     assert 'messages on /greenhouse/control so far' in plant_log   # floods are summarised
     assert f'/greenhouse/weather: step {injector.FOREIGN_STEP} after step' in plant_log

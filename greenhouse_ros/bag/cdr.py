@@ -1,0 +1,122 @@
+"""std_msgs/Float64MultiArray in CDR (XCDR1, as Fast DDS and rosbag2 store it), by hand.
+
+The graph's nodes publish and take the contract's messages as bytes through this codec: rclpy's
+own path builds a Python message with a MultiArrayDimension object per dimension and checks
+every float in Python on the way out, and converts back on the way in; in a lock-step season
+that was a large share of each node's time per step (README, "Soak"). The bytes are the same
+layout rclpy writes (tests compare both ways), padding zeroed where rclpy leaves whatever
+memory held.
+
+Layout after the 4-byte encapsulation header (offsets from the end of it; each primitive is
+aligned to its size, at most 8 in CDR, at most 4 in XCDR2's plain encoding):
+    uint32 n_dims, then per dimension: uint32 len, label bytes + NUL, uint32 size, uint32 stride
+    uint32 data_offset; uint32 n_data; float64 data[n_data]
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from greenhouse_ros.bag.contract import Dimension
+from greenhouse_ros.errors import ContractError
+
+_LITTLE = b'\x00\x01\x00\x00'
+"""Encapsulation CDR_LE, no options: what this codec writes."""
+_ENCAPSULATIONS = {b'\x00\x00': ('>', 8), b'\x00\x01': ('<', 8),   # CDR: BE, LE
+                   b'\x00\x06': ('>', 4), b'\x00\x07': ('<', 4)}   # XCDR2 plain: BE, LE
+"""Encapsulations read: (byte order, largest alignment). A Float64MultiArray is a final type,
+so the parameter-list and delimited kinds are not its encodings: refused."""
+_MAX_DIMS = 16
+"""A layout with more dimensions is not one of the contract's (it has 2 or 3): refused before
+any label is read, so a forged count cannot make a receiver loop."""
+
+
+def encode(dims: Sequence[Dimension], data: NDArray[np.float64] | Sequence[float],
+           data_offset: int = 0) -> bytes:
+    """The serialized Float64MultiArray of `dims` and `data` (little endian)."""
+    parts = [_LITTLE, struct.pack('<I', len(dims))]
+    at = 4   # body offset written so far
+    for label, size, stride in dims:
+        text = label.encode() + b'\x00'
+        pad = -(at + 4 + len(text)) % 4
+        parts.append(struct.pack('<I', len(text)) + text + b'\x00' * pad
+                     + struct.pack('<II', size, stride))
+        at += 4 + len(text) + pad + 8
+    values = np.ascontiguousarray(data, dtype='<f8')
+    parts.append(struct.pack('<II', data_offset, values.size))
+    at += 8
+    parts.append(b'\x00' * (-at % 8))   # rclpy aligns the doubles even when there are none
+    parts.append(values.tobytes())
+    return b''.join(parts)
+
+
+def decode(buffer: bytes, topic: str = 'message') -> tuple[list[Dimension], NDArray[np.float64],
+                                                           int]:
+    """(dims, data, data_offset) of a serialized Float64MultiArray.
+
+    Raises:
+        ContractError: naming `topic` and what is wrong, for bytes that are not one.
+    """
+    kind = _ENCAPSULATIONS.get(bytes(buffer[:2]))
+    if kind is None:
+        raise ContractError(f'{topic}: CDR encapsulation {bytes(buffer[:4]).hex()!r} is not '
+                            'plain CDR or XCDR2 (00 00, 00 01, 00 06 or 00 07)')
+    endian, largest = kind
+    body = memoryview(buffer)[4:]
+    u32 = struct.Struct(endian + 'I')
+    two_u32 = struct.Struct(endian + 'II')
+
+    def truncated(at: int) -> ContractError:
+        return ContractError(f'{topic}: CDR payload of {len(body) + 4} bytes ends inside its '
+                             f'layout (at byte {at + 4})')
+    at = 0
+    try:
+        (n_dims,) = u32.unpack_from(body, 0)
+        if n_dims > _MAX_DIMS:
+            raise ContractError(f'{topic}: layout says {n_dims} dimensions (at most '
+                                f'{_MAX_DIMS} read)')
+        at = 4
+        dims = []
+        for _ in range(n_dims):
+            (length,) = u32.unpack_from(body, at)
+            text = bytes(body[at + 4:at + 4 + length])
+            if length == 0 or len(text) != length or text[-1] != 0:
+                raise truncated(at)
+            at += 4 + length
+            at += -at % 4
+            size, stride = two_u32.unpack_from(body, at)
+            at += 8
+            try:
+                dims.append((text[:-1].decode(), size, stride))
+            except UnicodeDecodeError as error:
+                raise ContractError(f'{topic}: dimension label {text[:80]!r} is not UTF-8'
+                                    ) from error
+        data_offset, n_data = two_u32.unpack_from(body, at)
+    except struct.error as error:
+        raise truncated(at) from error
+    at += 8
+    at += -at % largest
+    if len(body) < at + 8 * n_data and n_data:
+        raise ContractError(f'{topic}: CDR payload of {len(body) + 4} bytes holds fewer than '
+                            f'the {n_data} values it announces')
+    data = np.frombuffer(body, dtype=endian + 'f8', count=n_data, offset=at if n_data else 0)
+    return dims, data.astype(float), data_offset
+
+
+def stamp_ns(buffer: bytes, topic: str = 'message') -> int:
+    """The time [ns] a serialized message begins with: rosgraph_msgs/Clock's clock, or a
+    std_msgs/Header's stamp (DiagnosticArray); its other fields are not read.
+
+    Raises:
+        ContractError: for bytes too short or not plain CDR.
+    """
+    kind = _ENCAPSULATIONS.get(bytes(buffer[:2]))
+    if kind is None or len(buffer) < 12:
+        raise ContractError(f'{topic}: {len(buffer)} bytes ({bytes(buffer[:4]).hex()!r}...) do '
+                            'not begin with a plain-CDR time stamp')
+    sec, nanosec = struct.unpack_from(kind[0] + 'iI', buffer, 4)
+    return sec * 10 ** 9 + nanosec
