@@ -1,15 +1,19 @@
 """Soak: a long season through the ROS graph beside the in-process loop; memory, bag, time.
 
 Usage: python bench/bench_soak.py [--days 365] [--controller mpc] [--horizon 24]
-       [--layouts processes single-process]
+       [--layouts processes single-process] [--rounds 1]
 Runs `greenhouse-ros simulate` and then `greenhouse-ros run` on the same scenario (embedded
 synthetic weather), once per layout: a process per node (`run`), and the four nodes in one
-process (`run --single-process`, greenhouse_graph). While the graph runs it samples each
+process (`run --single-process`, greenhouse_graph). With --rounds N it does that N times
+over, so a layout's ratio is taken against the in-process run beside it, and prints the median
+of the rounds' ratios with each round's (this machine's speed drifts by more than the
+difference between layouts over minutes). While the graph runs it samples each
 process's resident memory (/proc/<pid>/status VmRSS) and CPU time (/proc/<pid>/stat) as the
 replayer announces each simulated day. Prints per process the memory after day 1 and on the
 last day with its growth, the CPU seconds spent in day 2 and in the last day (equal if a
 node's work per step does not grow with the season), the bag's size, the wall times and each
-layout's ratio to the in-process loop, and whether the trajectories agree.
+layout's ratio to the in-process loop, and whether the trajectories agree (memory and CPU: the
+last round).
 """
 
 import argparse
@@ -94,29 +98,36 @@ def main() -> None:
     parser.add_argument('--controller', default='mpc', choices=('mpc', 'rule', 'gru', 'lstm'))
     parser.add_argument('--horizon', type=int, default=24)
     parser.add_argument('--layouts', nargs='+', choices=tuple(LAYOUTS), default=list(LAYOUTS))
+    parser.add_argument('--rounds', type=int, default=1)
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error(f'--rounds {args.rounds}: expected at least 1')
     exe = shutil.which('greenhouse-ros', path=str(Path(sys.executable).parent))
     if exe is None:
         raise SystemExit('greenhouse-ros is not installed beside this Python (tools/install.sh)')
     common = ['--controller', args.controller, '--days', str(args.days), '--horizon',
               str(args.horizon), '--no-figures']
-    walls, samples, agree, bags = {}, {}, {}, {}
-    with tempfile.TemporaryDirectory() as tmp:
-        print(f'in-process: {args.controller}{args.horizon}, {args.days:g} days ...',
-              file=sys.stderr)
-        t0 = time.perf_counter()
-        subprocess.run([exe, 'simulate', *common, '--out', f'{tmp}/sim'], check=True,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        t_sim = time.perf_counter() - t0
-        a = Trajectory.read_csv(f'{tmp}/sim/trajectory.csv')
-        print(f'in-process: {t_sim:.0f} s', file=sys.stderr)
-        for layout in args.layouts:
-            print(f'graph ({layout}) ...', file=sys.stderr)
-            out = Path(tmp) / layout
-            walls[layout], samples[layout] = run_graph(exe, common, out, layout)
-            b = Trajectory.read_csv(out / 'trajectory.csv')
-            agree[layout] = len(a) == len(b) and float(np.abs(a.y - b.y).max()) < 1e-9
-            bags[layout] = (out / 'run.mcap').stat().st_size / 2 ** 20
+    sims: list[float] = []
+    walls: dict[str, list[float]] = {layout: [] for layout in args.layouts}
+    samples, agree, bags = {}, {layout: True for layout in args.layouts}, {}
+    for round_ in range(args.rounds):
+        with tempfile.TemporaryDirectory() as tmp:
+            print(f'round {round_ + 1} of {args.rounds}, in-process: {args.controller}'
+                  f'{args.horizon}, {args.days:g} days ...', file=sys.stderr)
+            t0 = time.perf_counter()
+            subprocess.run([exe, 'simulate', *common, '--out', f'{tmp}/sim'], check=True,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            sims.append(time.perf_counter() - t0)
+            a = Trajectory.read_csv(f'{tmp}/sim/trajectory.csv')
+            print(f'in-process: {sims[-1]:.0f} s', file=sys.stderr)
+            for layout in args.layouts:
+                print(f'graph ({layout}) ...', file=sys.stderr)
+                out = Path(tmp) / layout
+                wall, samples[layout] = run_graph(exe, common, out, layout)
+                walls[layout].append(wall)
+                b = Trajectory.read_csv(out / 'trajectory.csv')
+                agree[layout] &= len(a) == len(b) and float(np.abs(a.y - b.y).max()) < 1e-9
+                bags[layout] = (out / 'run.mcap').stat().st_size / 2 ** 20
     print(f'{args.controller}{args.horizon}, {args.days:g} synthetic days ({a.steps} steps); '
           'each process sampled as the replayer announces each day:')
     print('| layout | process | RSS after day 1 [MiB] | RSS on the last day [MiB] | growth | '
@@ -135,13 +146,19 @@ def main() -> None:
             print(f'| {layout} | {name} | {first[0]:.0f} | {last[0]:.0f} | {growth:+.1f} % | '
                   f'{day_2:.2f} | {last_day:.2f} |')
     print()
-    print('| loop | wall time [s] | per step [ms] | ratio to in-process | bag [MiB] | '
-          'trajectory |')
-    print('|---|---:|---:|---:|---:|---|')
-    print(f'| in-process (simulate) | {t_sim:.0f} | {1e3 * t_sim / a.steps:.1f} | 1.00 | | |')
-    for layout, wall in walls.items():
+    each = ' (median of rounds)' if args.rounds > 1 else ''
+    print(f'| loop | wall time [s]{each} | per step [ms] | ratio to in-process{each} | '
+          'ratio in each round | bag [MiB] | trajectory |')
+    print('|---|---:|---:|---:|---|---:|---|')
+    t_sim = float(np.median(sims))
+    print(f'| in-process (simulate) | {t_sim:.0f} | {1e3 * t_sim / a.steps:.1f} | 1.00 | '
+          f'{", ".join(f"{t:.0f} s" for t in sims)} | | |')
+    for layout, times in walls.items():
+        wall = float(np.median(times))
+        ratios = [t / sim for t, sim in zip(times, sims)]
         print(f'| graph, {layout} | {wall:.0f} | {1e3 * wall / a.steps:.1f} | '
-              f'{wall / t_sim:.2f} | {bags[layout]:.1f} | '
+              f'{float(np.median(ratios)):.2f} | {", ".join(f"{r:.2f}" for r in ratios)} | '
+              f'{bags[layout]:.1f} | '
               f'{"agrees (max |y difference| < 1e-9)" if agree[layout] else "DIFFERS"} |')
 
 

@@ -79,9 +79,9 @@ def test_latency_bench_times_round_trips_between_two_processes():
 
 @pytest.mark.ros
 def test_soak_bench_samples_every_process_of_both_layouts_and_compares_the_loops():
-    result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '3',
-                             '--controller', 'rule'], capture_output=True, text=True,
-                            timeout=600)
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '2',
+                             '--controller', 'rule', '--rounds', '2'], capture_output=True,
+                            text=True, timeout=900)
     assert result.returncode == 0, result.stderr
     cells = [[c.strip() for c in line.strip('|').split('|')]
              for line in result.stdout.splitlines() if line.startswith('| ')]
@@ -93,10 +93,13 @@ def test_soak_bench_samples_every_process_of_both_layouts_and_compares_the_loops
     loops = {c[0]: c for c in cells if c[0].startswith(('in-process', 'graph'))}
     assert list(loops) == ['in-process (simulate)', 'graph, processes', 'graph, single-process']
     assert loops['in-process (simulate)'][3] == '1.00'
+    assert len(loops['in-process (simulate)'][4].split(', ')) == 2   # each round's time
     for layout in ('graph, processes', 'graph, single-process'):   # each its own ratio
-        # (wall times print to the second, so a 3-day ratio cannot be checked from them)
+        # (wall times print to the second, so a 2-day ratio cannot be checked from them)
         assert float(loops[layout][1]) > 0 and float(loops[layout][3]) > 0, loops[layout]
-        assert loops[layout][5].startswith('agrees'), loops[layout]
+        rounds = [float(r) for r in loops[layout][4].split(', ')]
+        assert len(rounds) == 2 and abs(sum(rounds) / 2 - float(loops[layout][3])) <= 0.011
+        assert loops[layout][6].startswith('agrees'), loops[layout]
 
 
 def test_the_soak_bench_counts_a_node_that_exited_as_ended_not_as_an_error():

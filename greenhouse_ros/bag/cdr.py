@@ -15,13 +15,15 @@ aligned to its size, at most 8 in CDR, at most 4 in XCDR2's plain encoding):
 
 from __future__ import annotations
 
+import functools
 import struct
 from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from greenhouse_ros.bag.contract import Dimension
+from greenhouse_ros.bag import contract
+from greenhouse_ros.bag.contract import Dimension, Sample, Topic
 from greenhouse_ros.errors import ContractError
 
 _LITTLE = b'\x00\x01\x00\x00'
@@ -38,6 +40,13 @@ any label is read, so a forged count cannot make a receiver loop."""
 def encode(dims: Sequence[Dimension], data: NDArray[np.float64] | Sequence[float],
            data_offset: int = 0) -> bytes:
     """The serialized Float64MultiArray of `dims` and `data` (little endian)."""
+    values = np.ascontiguousarray(data, dtype='<f8')
+    return _header(tuple(map(tuple, dims)), values.size, data_offset) + values.tobytes()
+
+
+@functools.lru_cache(maxsize=1024)
+def _header(dims: tuple[Dimension, ...], n_data: int, data_offset: int) -> bytes:
+    """Everything before the doubles: the same for every message of a topic in a run."""
     parts = [_LITTLE, struct.pack('<I', len(dims))]
     at = 4   # body offset written so far
     for label, size, stride in dims:
@@ -46,11 +55,9 @@ def encode(dims: Sequence[Dimension], data: NDArray[np.float64] | Sequence[float
         parts.append(struct.pack('<I', len(text)) + text + b'\x00' * pad
                      + struct.pack('<II', size, stride))
         at += 4 + len(text) + pad + 8
-    values = np.ascontiguousarray(data, dtype='<f8')
-    parts.append(struct.pack('<II', data_offset, values.size))
+    parts.append(struct.pack('<II', data_offset, n_data))
     at += 8
     parts.append(b'\x00' * (-at % 8))   # rclpy aligns the doubles even when there are none
-    parts.append(values.tobytes())
     return b''.join(parts)
 
 
@@ -61,6 +68,11 @@ def decode(buffer: bytes, topic: str = 'message') -> tuple[list[Dimension], NDAr
     Raises:
         ContractError: naming `topic` and what is wrong, for bytes that are not one.
     """
+    return _parse(buffer, topic)[:3]
+
+
+def _parse(buffer: bytes, topic: str) -> tuple[list[Dimension], NDArray[np.float64], int, int]:
+    """`decode`, and the byte at which the doubles begin."""
     kind = _ENCAPSULATIONS.get(bytes(buffer[:2]))
     if kind is None:
         raise ContractError(f'{topic}: CDR encapsulation {bytes(buffer[:4]).hex()!r} is not '
@@ -104,7 +116,46 @@ def decode(buffer: bytes, topic: str = 'message') -> tuple[list[Dimension], NDAr
         raise ContractError(f'{topic}: CDR payload of {len(body) + 4} bytes holds fewer than '
                             f'the {n_data} values it announces')
     data = np.frombuffer(body, dtype=endian + 'f8', count=n_data, offset=at if n_data else 0)
-    return dims, data.astype(float), data_offset
+    return dims, data.astype(float), data_offset, 4 + at
+
+
+class TopicReader:
+    """`contract.decode` of one topic's serialized messages, the layout read once.
+
+    A topic's messages in a run all begin with the same bytes (encapsulation, dimensions,
+    offset, count, padding), and those bytes are all the layout check reads: so after a message
+    whose layout is valid, one that begins with the very same bytes and is as long only has
+    its values read and checked. Any other goes the whole way and becomes the one remembered.
+    Either way the sample or the error is decode's.
+    """
+
+    def __init__(self, topic: Topic):
+        self.topic = topic
+        # (bytes before the doubles, message length, rows, run identity, dtype) of the last
+        # valid layout, as one tuple so that it is replaced at once.
+        self._known: tuple[bytes, int, int, str, str] | None = None
+        self.parsed = 0
+        """How many messages were read the whole way."""
+
+    def read(self, buffer: bytes) -> Sample:
+        """The message's sample (not yet checked for its run: contract.require_run).
+
+        Raises:
+            ContractError: as decode, for bytes or a message that break the contract.
+        """
+        buffer = bytes(buffer)   # (a no-op for the bytes rclpy hands a raw subscription)
+        known = self._known
+        if known is not None and len(buffer) == known[1] and buffer.startswith(known[0]):
+            header, _, rows, run_id, dtype = known
+            table = np.frombuffer(buffer, dtype=dtype, offset=len(header)).astype(float)
+            return contract.check_data(self.topic, table.reshape(rows, -1), run_id)
+        self.parsed += 1
+        dims, data, data_offset, at = _parse(buffer, self.topic.name)
+        rows, run_id = contract.check_layout(self.topic, dims, len(data), data_offset)
+        if len(buffer) == at + 8 * len(data):   # (trailing bytes: read, not remembered)
+            endian = _ENCAPSULATIONS[bytes(buffer[:2])][0]
+            self._known = (bytes(buffer[:at]), len(buffer), rows, run_id, endian + 'f8')
+        return contract.check_data(self.topic, data.reshape(rows, -1), run_id)
 
 
 def stamp_ns(buffer: bytes, topic: str = 'message') -> int:

@@ -162,6 +162,14 @@ def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64
         ContractError: wrong number of values, a non-finite value (named by field), or a
             malformed run identity.
     """
+    dims, table = encode_table(topic, step, values, run_id)
+    return list(dims), table.ravel().tolist()
+
+
+def encode_table(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64],
+                 run_id: str = '') -> tuple[tuple[Dimension, ...], NDArray[np.float64]]:
+    """`encode` with the data as a (rows, 1 + fields) array and the dimensions as a tuple (a
+    topic's are the same every step: CDR writers cache their bytes)."""
     table = np.atleast_2d(np.asarray(values, dtype=float))
     width = len(topic.fields)
     if table.shape[1] != width or (topic.rows_label == 'sample' and table.shape[0] != 1):
@@ -169,12 +177,17 @@ def encode(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64
                             f'{topic.fields}')
     _check_values(topic, step, table, plausible=False)
     rows = table.shape[0]
-    steps = step + np.arange(rows, dtype=float)[:, None]
-    data = np.hstack([steps, table]).ravel().tolist()
-    dims = [(topic.rows_label, rows, rows * (width + 1)), (topic.labels, width + 1, width + 1)]
-    if check_run_id(run_id):
-        dims.append((RUN_LABEL_PREFIX + run_id, 1, 1))
-    return dims, data
+    data = np.empty((rows, width + 1))
+    data[:, 0] = step + np.arange(rows)
+    data[:, 1:] = table
+    return _layout(topic, rows, check_run_id(run_id)), data
+
+
+@functools.lru_cache(maxsize=1024)
+def _layout(topic: Topic, rows: int, run_id: str) -> tuple[Dimension, ...]:
+    width = len(topic.fields)
+    dims = ((topic.rows_label, rows, rows * (width + 1)), (topic.labels, width + 1, width + 1))
+    return (*dims, (RUN_LABEL_PREFIX + run_id, 1, 1)) if run_id else dims
 
 
 def decode(topic: Topic, dims: Sequence[Dimension],
@@ -183,6 +196,20 @@ def decode(topic: Topic, dims: Sequence[Dimension],
 
     Raises:
         ContractError: naming the topic, the field and the value that break the contract.
+    """
+    rows, run_id = check_layout(topic, dims, len(data), data_offset)
+    return check_data(topic, np.asarray(data, dtype=float).reshape(rows, len(topic.fields) + 1),
+                      run_id)
+
+
+def check_layout(topic: Topic, dims: Sequence[Dimension], n_data: int,
+                 data_offset: int = 0) -> tuple[int, str]:
+    """The rows and run identity a message's layout (of `n_data` values) describes: the half
+    of `decode` that does not read the values, so a layout seen valid once need not be
+    checked again (bag/cdr.py's TopicReader).
+
+    Raises:
+        ContractError: naming the topic and what in the layout breaks the contract.
     """
     width = len(topic.fields) + 1
     if len(dims) not in (2, 3):
@@ -199,14 +226,22 @@ def decode(topic: Topic, dims: Sequence[Dimension],
                             f'{topic.rows_label} rows of {width} values')
     if topic.rows_label == 'sample' and rows != 1:
         raise ContractError(f'{topic.name}: {rows} rows, expected 1')
-    if len(data) != rows * width:
-        raise ContractError(f'{topic.name}: {len(data)} values, layout says {rows * width}')
-    table = np.asarray(data, dtype=float).reshape(rows, width)
+    if n_data != rows * width:
+        raise ContractError(f'{topic.name}: {n_data} values, layout says {rows * width}')
+    return rows, run_id
+
+
+def check_data(topic: Topic, table: NDArray[np.float64], run_id: str = '') -> Sample:
+    """The sample of a (rows, 1 + fields) table of a valid layout: the other half of `decode`.
+
+    Raises:
+        ContractError: naming the topic, the field and the value that break the contract.
+    """
     step = float(table[0, 0])
     if not (math.isfinite(step) and step >= 0 and step == int(step)):
         raise ContractError(f'{topic.name}: step={step!r} is not a step number')
     # (a single row's step is the one just checked: no comparison needed)
-    if rows > 1 and not np.array_equal(table[:, 0], step + np.arange(rows)):
+    if len(table) > 1 and not np.array_equal(table[:, 0], step + np.arange(len(table))):
         raise ContractError(f'{topic.name}: row steps {table[:, 0].tolist()} are not '
                             f'consecutive from {int(step)}')
     values = table[:, 1:]

@@ -49,7 +49,7 @@ def from_msg(topic: Topic, msg: Float64MultiArray, run_id: str) -> Sample:
 def to_cdr(topic: Topic, step: int, values: Sequence[float] | NDArray[np.float64],
            run_id: str) -> bytes:
     """The serialized message of `topic` for step k, naming run `run_id`: `to_msg`'s bytes."""
-    return cdr.encode(*contract.encode(topic, step, values, run_id))
+    return cdr.encode(*contract.encode_table(topic, step, values, run_id))
 
 
 def from_cdr(topic: Topic, data: bytes, run_id: str) -> Sample:
@@ -58,9 +58,12 @@ def from_cdr(topic: Topic, data: bytes, run_id: str) -> Sample:
     Raises:
         ContractError: as from_msg, and for bytes that are no Float64MultiArray.
     """
-    dims, values, data_offset = cdr.decode(data, topic.name)
-    return contract.require_run(topic, contract.decode(topic, dims, values, data_offset),
-                                run_id)
+    return contract.require_run(topic, _READERS[topic].read(data), run_id)
+
+
+_READERS = {topic: cdr.TopicReader(topic) for topic in contract.TOPICS}
+"""One per topic, shared by the nodes of a process: what a reader remembers is only which
+layout bytes it found valid, the same for every node."""
 
 
 def to_diagnostic_array(step: int, diagnostics: Sequence[Diagnostic], run_id: str, *,

@@ -1,6 +1,7 @@
 """The hand-written CDR codec of Float64MultiArray against rclpy's own serialization, and every
 way a stranger's bytes can be malformed."""
 
+from collections import Counter
 import struct
 
 from builtin_interfaces.msg import Time
@@ -153,3 +154,63 @@ def test_time_stamps_read_from_clock_and_diagnostics_bytes():
     assert cdr.stamp_ns(serialize_message(diagnostics)) == 1800 * 10 ** 9
     with pytest.raises(ContractError, match='/clock: 8 bytes'):
         cdr.stamp_ns(clock[:8], '/clock')
+
+
+def slow_read(topic, buffer):
+    """What a TopicReader must answer: the whole way, every time."""
+    try:
+        return contract.decode(topic, *cdr.decode(buffer, topic.name))
+    except ContractError as error:
+        return str(error)
+
+
+def reader_read(reader, buffer):
+    try:
+        return reader.read(buffer)
+    except ContractError as error:
+        return str(error)
+
+
+def assert_same_answer(ours, theirs):
+    if isinstance(theirs, str):
+        assert ours == theirs
+    else:
+        assert (ours.step, ours.run_id) == (theirs.step, theirs.run_id)
+        np.testing.assert_array_equal(ours.values, theirs.values)
+
+
+@pytest.mark.parametrize('topic', [contract.MEASUREMENT, contract.FORECAST],
+                         ids=lambda t: t.name)
+def test_a_topic_reader_answers_as_decode_whatever_came_before(topic):
+    """Valid messages of the topic, corrupted ones (values only: the remembered layout's
+    path; layout bytes: the whole way) and rclpy's own bytes, in a random order: every
+    answer, sample or error, is decode's."""
+    rng = np.random.default_rng(5)
+    rows = 24 if topic.rows_label != 'sample' else 1
+    low = np.array([contract.PLAUSIBLE[f][0] for f in topic.fields])
+    high = np.array([contract.PLAUSIBLE[f][1] for f in topic.fields])
+    reader = cdr.TopicReader(topic)
+    kinds = Counter()
+    for trial in range(1500):
+        values = rng.uniform(low, high, size=(rows, len(topic.fields)))
+        values = values if rows > 1 else values[0]
+        run = ('', RUN)[trial // 100 % 2]
+        step = int(rng.integers(0, 35040))
+        buffer = bytearray(to_cdr(topic, step, values, run) if trial % 10
+                           else serialize_message(to_msg(topic, step, values, run)))
+        header = len(buffer) - 8 * rows * (len(topic.fields) + 1)
+        kind = rng.choice(4, p=[0.5, 0.2, 0.15, 0.15])
+        if kind == 1:     # a byte of the values
+            buffer[int(rng.integers(header, len(buffer)))] = int(rng.integers(0, 256))
+        elif kind == 2:   # a byte of the layout
+            buffer[int(rng.integers(0, header))] = int(rng.integers(0, 256))
+        elif kind == 3:   # longer or shorter
+            buffer = buffer + b'\x00' * 8 if rng.integers(0, 2) else buffer[:-8]
+        buffer = bytes(buffer)
+        ours, theirs = reader_read(reader, buffer), slow_read(topic, buffer)
+        assert_same_answer(ours, theirs)
+        kinds[(int(kind), isinstance(theirs, str))] += 1
+    # Each kind of change was tried, and values alone both passed and failed.
+    assert {k for k, _ in kinds} == {0, 1, 2, 3} and kinds[(1, True)] and kinds[(1, False)]
+    # and the remembered layout was used (rclpy's padding differs from ours: those parse).
+    assert reader.parsed < 1000, reader.parsed
