@@ -158,6 +158,48 @@ class TopicReader:
         return contract.check_data(self.topic, data.reshape(rows, -1), run_id)
 
 
+Status = tuple[int, str, str, str, Sequence[tuple[str, str]]]
+"""(level, name, message, hardware_id, key/values) of a diagnostic_msgs/DiagnosticStatus."""
+
+
+def encode_diagnostic_array(stamp_sec: int, statuses: Sequence[Status],
+                            frame_id: str = '') -> bytes:
+    """The serialized diagnostic_msgs/DiagnosticArray (little endian) of `statuses`, stamped
+    `stamp_sec` s: the bytes rclpy writes for the same message, padding zeroed.
+
+    Layout after the encapsulation: int32 sec, uint32 nanosec, string frame_id; uint32
+    n_status, then per status: byte level, string name, message, hardware_id, uint32
+    n_values, per value string key, value (a string: uint32 length with its NUL, aligned to 4,
+    the bytes, NUL).
+    """
+    out = bytearray(_LITTLE)
+
+    def align4() -> None:
+        out.extend(b'\x00' * (-(len(out) - 4) % 4))
+
+    def string(text: str) -> None:
+        data = text.encode() + b'\x00'
+        align4()
+        out.extend(struct.pack('<I', len(data)))
+        out.extend(data)
+
+    out.extend(struct.pack('<iI', stamp_sec, 0))
+    string(frame_id)
+    align4()
+    out.extend(struct.pack('<I', len(statuses)))
+    for level, name, message, hardware_id, values in statuses:
+        out.append(level)
+        string(name)
+        string(message)
+        string(hardware_id)
+        align4()
+        out.extend(struct.pack('<I', len(values)))
+        for key, value in values:
+            string(key)
+            string(value)
+    return bytes(out)
+
+
 def stamp_ns(buffer: bytes, topic: str = 'message') -> int:
     """The time [ns] a serialized message begins with: rosgraph_msgs/Clock's clock, or a
     std_msgs/Header's stamp (DiagnosticArray); its other fields are not read.

@@ -80,6 +80,14 @@ def to_diagnostic_array(step: int, diagnostics: Sequence[Diagnostic], run_id: st
     return msg
 
 
+def to_diagnostic_cdr(step: int, diagnostics: Sequence[Diagnostic], run_id: str, *,
+                      step_s: float = 900.0) -> bytes:
+    """`to_diagnostic_array`'s message, serialized (what the nodes publish)."""
+    run = [(contract.RUN_ID_KEY, run_id)] if run_id else []
+    return cdr.encode_diagnostic_array(int(step * step_s), [
+        (int(d.level), d.name, d.message, HARDWARE_ID, [*d.values, *run]) for d in diagnostics])
+
+
 class Rejections:
     """Counts dropped messages per topic and logs them: every one of the first few, the first
     of each kind (the error with its numbers left out, so 'step 3: u_vent=nan' and 'step 9:

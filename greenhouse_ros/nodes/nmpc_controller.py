@@ -22,7 +22,7 @@ from greenhouse_ros.diagnostics import controller_diagnostic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import CONTROLLER_OF_MODEL, NMPCControllerConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr, to_diagnostic_array
+from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr, to_diagnostic_cdr
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_controller, NEURAL
@@ -100,7 +100,7 @@ class NMPCController(Node):
                    to_cdr(contract.CONTROLLER_STATUS, k, [status.solve_time_s, status.iterations,
                                                           float(status.ok), fallback,
                                                           float(bool(status.warning))], run),
-                   to_diagnostic_array(k, [controller_diagnostic(
+                   to_diagnostic_cdr(k, [controller_diagnostic(
                        k, status, max_wall_time_s=self.config.max_wall_time_s,
                        rejected_messages=rejected)], run))
         for out, pub in zip(outputs, self._answer_publishers()):

@@ -21,7 +21,7 @@ from greenhouse_ros.diagnostics import plant_diagnostic
 from greenhouse_ros.errors import ContractError
 from greenhouse_ros.graph_config import PlantSimConfig
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr, to_diagnostic_array
+from greenhouse_ros.nodes._messages import from_cdr, Rejections, to_cdr, to_diagnostic_cdr
 from greenhouse_ros.nodes._params import declare_config
 from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.plant import VanHentenPlant
@@ -42,7 +42,7 @@ class PlantSim(Node):
         self._saturated = False               # the control in force was cut to the actuators
         self._rejected_before = 0             # rejections counted up to the previous step
         # The health of the step published.
-        self._health = to_diagnostic_array(0, [plant_diagnostic(0)], self.config.run_id)
+        self._health = to_diagnostic_cdr(0, [plant_diagnostic(0)], self.config.run_id)
         self._measurement_pub = self.create_publisher(
             Float64MultiArray, contract.MEASUREMENT.name, _qos.PUBLISH)
         self._state_pub = self.create_publisher(Float64MultiArray, contract.STATE.name,
@@ -81,7 +81,7 @@ class PlantSim(Node):
                 self.get_logger().warn(f'step {k}: clamped {", ".join(report.clamped)}')
             rejected, self._rejected_before = (self.rejections.total - self._rejected_before,
                                                self.rejections.total)
-            self._health = to_diagnostic_array(k, [plant_diagnostic(
+            self._health = to_diagnostic_cdr(k, [plant_diagnostic(
                 k, clamped=report.clamped, saturated=self._saturated, missed_control=missed,
                 rejected_messages=rejected)], self.config.run_id)
         self._d = sample.values

@@ -13,8 +13,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from greenhouse_ros.bag import cdr, contract
+from greenhouse_ros.diagnostics import Diagnostic, Level, plant_diagnostic
 from greenhouse_ros.errors import ContractError
-from greenhouse_ros.nodes._messages import from_cdr, from_msg, to_cdr, to_msg
+from greenhouse_ros.nodes._messages import (from_cdr, from_msg, to_cdr, to_diagnostic_array,
+                                            to_diagnostic_cdr, to_msg)
 
 RUN = 'r0123abcd'
 
@@ -214,3 +216,26 @@ def test_a_topic_reader_answers_as_decode_whatever_came_before(topic):
     assert {k for k, _ in kinds} == {0, 1, 2, 3} and kinds[(1, True)] and kinds[(1, False)]
     # and the remembered layout was used (rclpy's padding differs from ours: those parse).
     assert reader.parsed < 1000, reader.parsed
+
+
+DIAGNOSTICS = [
+    [],
+    [plant_diagnostic(0)],
+    [plant_diagnostic(35040, clamped=('x_temp', 'x_hum'), saturated=True, missed_control=True,
+                      rejected_messages=12)],
+    [Diagnostic('nmpc_controller: décision', Level.ERROR, 'température hors plage °C',
+                (('a', ''), ('', 'b'), ('key' * 40, 'v' * 301))),
+     Diagnostic('x', Level.STALE, '', ())],
+]
+
+
+@pytest.mark.parametrize('diagnostics', DIAGNOSTICS)
+@pytest.mark.parametrize('run', ['', RUN])
+def test_diagnostics_bytes_are_the_message_rclpy_would_write(diagnostics, run):
+    """The nodes publish /diagnostics as bytes too: rclpy reads them back as the very message
+    to_diagnostic_array builds, as long as rclpy's own, and the recorder finds the stamp."""
+    ours = to_diagnostic_cdr(96, diagnostics, run)
+    message = to_diagnostic_array(96, diagnostics, run)
+    assert deserialize_message(ours, DiagnosticArray) == message
+    assert len(ours) == len(serialize_message(message))
+    assert cdr.stamp_ns(ours) == 96 * 900 * 10 ** 9
