@@ -1,4 +1,6 @@
-"""std_msgs/Float64MultiArray in CDR (XCDR1, as Fast DDS and rosbag2 store it), by hand.
+"""The graph's messages in CDR (XCDR1, as Fast DDS and rosbag2 store it), by hand:
+std_msgs/Float64MultiArray both ways, diagnostic_msgs/DiagnosticArray written, and the time
+stamp that /clock and /diagnostics begin with read.
 
 The graph's nodes publish and take the contract's messages as bytes through this codec: rclpy's
 own path builds a Python message with a MultiArrayDimension object per dimension and checks

@@ -2,9 +2,10 @@
 that builds or reads those messages.
 
 The nodes publish and take the contract's topics as CDR bytes (`to_cdr`, `from_cdr`, through
-bag/cdr.py) rather than as rclpy messages: the same bytes on the wire at a fraction of the
-Python work per message. `to_msg` and `from_msg` are the same contract as messages, for code
-that holds an rclpy message (your own node, the tests' strangers)."""
+bag/cdr.py; `/diagnostics` as `to_diagnostic_cdr`) rather than as rclpy messages: the same
+bytes on the wire at a fraction of the Python work per message. `to_msg` and `from_msg` are
+the same contract as messages, for code that holds an rclpy message (your own node, the
+tests' strangers)."""
 
 from __future__ import annotations
 
