@@ -309,3 +309,19 @@ def test_stage_networks_bench_times_every_composition_and_finds_them_equal():
     for row in rows:   # every composition gives the mapped network's values and Jacobian
         values, jacobian = (float(v) for v in row.rstrip(' |').rsplit('|', 1)[1].split(','))
         assert values <= 1e-12 and jacobian <= 1e-12, row
+
+
+@pytest.mark.ros
+def test_codec_bench_times_both_paths_of_every_message_it_checked_equal():
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_message_codec.py'), '--number',
+                             '200'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    rows = [[c.strip() for c in line.strip('|').split('|')]
+            for line in result.stdout.splitlines() if line.startswith('| /')]
+    assert [row[:2] for row in rows] == [
+        ['/greenhouse/measurement', 'read'], ['/greenhouse/measurement', 'write'],
+        ['/greenhouse/weather_forecast', 'read'], ['/greenhouse/weather_forecast', 'write'],
+        ['/diagnostics', 'write']]
+    for row in rows:
+        slow, fast, ratio = (float(v) for v in row[2:])
+        assert slow > 0 and fast > 0 and abs(slow / fast - ratio) < 0.06 + 0.05 * ratio, row

@@ -21,7 +21,7 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
-from greenhouse_ros.bag import contract, rosbag2
+from greenhouse_ros.bag import cdr, contract, rosbag2
 from greenhouse_ros.bag.contract import Sample, Topic
 from greenhouse_ros.closed_loop import Trajectory
 from greenhouse_ros.diagnostics import Level, NodeHealth
@@ -257,6 +257,7 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
     assemblers: dict[str, TrajectoryAssembler] = {}   # by run identity
     rejected = 0
     factory = DecoderFactory()
+    readers = {t.name: cdr.TopicReader(t) for t in contract.TOPICS}
     health: dict[str, dict[str, NodeHealth]] = {}      # by run identity, then node
     seen_statuses: set[tuple[str, str, int]] = set()
     truncated = False
@@ -291,22 +292,23 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
                 if decoder is None:
                     raise BagFormatError(f'{path}: cannot decode {channel.message_encoding!r} '
                                          f'with {schema.encoding!r} schemas')
+            if expected == contract.FLOAT64_MULTI_ARRAY:
+                # The nodes' own reading (bag/cdr.py): the scorer takes or refuses a message's
+                # bytes exactly as the recorder did.
+                try:
+                    sample = readers[channel.topic].read(record.data)
+                except ContractError:
+                    rejected += 1
+                    continue
+                assemblers.setdefault(sample.run_id, TrajectoryAssembler()).add(
+                    contract.BY_NAME[channel.topic], sample)
+                continue
             try:
                 msg = decoder(record.data)
             except Exception:   # a broken CDR payload is a rejected message, not a crash
                 rejected += 1
                 continue
-            if expected == contract.DIAGNOSTIC_ARRAY:
-                rejected += _add_health(health, seen_statuses, msg, record.log_time)
-                continue
-            topic = contract.BY_NAME[channel.topic]
-            dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
-            try:
-                sample = contract.decode(topic, dims, msg.data, msg.layout.data_offset)
-            except ContractError:
-                rejected += 1
-                continue
-            assemblers.setdefault(sample.run_id, TrajectoryAssembler()).add(topic, sample)
+            rejected += _add_health(health, seen_statuses, msg, record.log_time)
     if not any(t.name in counts for t in contract.TOPICS):
         raise BagFormatError(f'{path}: holds none of the greenhouse topics '
                              f'({", ".join(sorted(counts)) or "no messages"})')
