@@ -78,14 +78,17 @@ def run_graph(exe: str, common: list[str], out: Path, layout: str
     process = subprocess.Popen([exe, 'run', *common, *LAYOUTS[layout], '--out', str(out)],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     by_day: dict[str, dict[int, tuple[float, float]]] = {name: {} for name in names}
+    pids: dict[str, int] = {}
     while process.poll() is None:
         seen = _DAY.findall(log.read_text(errors='replace')) if log.exists() else []
         day = int(float(seen[-1])) if seen else 0
-        for name, pid in children(process.pid, names).items():
+        if len(pids) < len(names):   # scan /proc until every process is found, then not:
+            pids = children(process.pid, names)   # a fast graph's days last a fraction
+        for name, pid in pids.items():            # of a second, and each must be sampled
             now = sample(pid)
             if now is not None and day not in by_day[name]:
                 by_day[name][day] = now
-        time.sleep(0.2)
+        time.sleep(0.05)
     wall = time.perf_counter() - t0
     if process.returncode != 0:
         raise SystemExit(f'run failed ({process.returncode}); see {out}/logs')

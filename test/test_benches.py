@@ -79,7 +79,7 @@ def test_latency_bench_times_round_trips_between_two_processes():
 
 @pytest.mark.ros
 def test_soak_bench_samples_every_process_of_both_layouts_and_compares_the_loops():
-    result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '2',
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_soak.py'), '--days', '3',
                              '--controller', 'rule', '--rounds', '2'], capture_output=True,
                             text=True, timeout=900)
     assert result.returncode == 0, result.stderr
@@ -95,7 +95,7 @@ def test_soak_bench_samples_every_process_of_both_layouts_and_compares_the_loops
     assert loops['in-process (simulate)'][3] == '1.00'
     assert len(loops['in-process (simulate)'][4].split(', ')) == 2   # each round's time
     for layout in ('graph, processes', 'graph, single-process'):   # each its own ratio
-        # (wall times print to the second, so a 2-day ratio cannot be checked from them)
+        # (wall times print to the second, so a 3-day ratio cannot be checked from them)
         assert float(loops[layout][1]) > 0 and float(loops[layout][3]) > 0, loops[layout]
         rounds = [float(r) for r in loops[layout][4].split(', ')]
         assert len(rounds) == 2 and abs(sum(rounds) / 2 - float(loops[layout][3])) <= 0.011
