@@ -44,6 +44,20 @@ def assert_same_trajectory(graph_run: Trajectory, reference: Trajectory, rows=No
     assert worst_u < 1e-9, f'u differs by {worst_u:.3e}'
 
 
+def start_up_repeats(bag, steps: int) -> dict[str, int]:
+    """Per recorded topic, the messages beyond one a step (N control steps, N + 1 measured
+    rows): step 0 said again at start-up. Each is a duplicate of the bag's meta, the plant's
+    state among them (it is said with each measurement), and /clock is said with the weather."""
+    expected = {'/greenhouse/measurement': steps + 1, '/greenhouse/state': steps + 1,
+                '/greenhouse/weather': steps + 1, '/greenhouse/control': steps,
+                '/greenhouse/applied_control': steps, '/greenhouse/weather_forecast': steps,
+                '/greenhouse/controller_status': steps}
+    extra = {topic: bag.counts[topic] - n for topic, n in expected.items()}
+    assert sum(extra.values()) == bag.trajectory.meta['duplicate_messages'], extra
+    assert 0 <= bag.counts['/clock'] - (steps + 1) == extra['/greenhouse/weather']
+    return extra
+
+
 @pytest.mark.parametrize('days, layout', [
     (1, []), (1, ['--single-process']), pytest.param(7, [], marks=pytest.mark.slow)])
 def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days, layout):
@@ -62,13 +76,8 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days, layou
     # One message per step: N control steps, and N + 1 measured rows (the last one final);
     # beyond that only step 0 said again at start-up (a node slow to match), to the bit.
     steps = 96 * days
-    expected = {'/greenhouse/measurement': steps + 1, '/greenhouse/weather': steps + 1,
-                '/greenhouse/control': steps, '/greenhouse/applied_control': steps,
-                '/greenhouse/weather_forecast': steps, '/greenhouse/controller_status': steps}
-    extra = {topic: bag.counts[topic] - n for topic, n in expected.items()}
+    extra = start_up_repeats(bag, steps)
     assert min(extra.values()) == 0 and max(extra.values()) <= 3, (extra, bag.counts)
-    assert sum(extra.values()) == bag.trajectory.meta['duplicate_messages'], extra
-    assert 0 <= bag.counts['/clock'] - (steps + 1) == extra['/greenhouse/weather']
     assert_same_trajectory(bag.trajectory, simulate('mpc', days, horizon=12))
     decoded, metrics = Counter(), {}
     with AnyReader([out]) as reader:   # the run's folder is a rosbag2 bag for ROS tools too
@@ -166,6 +175,7 @@ def test_a_plant_that_starts_after_step_0_still_hears_it(graph, tmp_path):
     assert 'no measurement of step 0 yet: publishing it again' in graph.log('weather_replayer')
     bag = read_bag(bag_path)
     assert bag.trajectory.meta['conflicting_messages'] == 0
+    assert start_up_repeats(bag, 48)['/greenhouse/weather'] >= 1
     assert_same_trajectory(bag.trajectory, simulate('rule', 0.5))
 
 
