@@ -6,7 +6,7 @@ The core stages never choose their collaborators; this module (and only it) does
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import fields, replace
 from datetime import datetime
 import hashlib
 from pathlib import Path
@@ -18,7 +18,7 @@ from greenhouse_ros.control.base import Controller
 from greenhouse_ros.control.constraints import BoundTightening
 from greenhouse_ros.control.fallback import FallbackChain
 from greenhouse_ros.control.oracle import OracleConfig, OracleController
-from greenhouse_ros.errors import ConfigError
+from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.weather import DEFAULT_START, load_weather, synthetic_weather, Weather
 
 CONTROLLERS = ('mpc', 'gru', 'lstm', 'rule')
@@ -79,9 +79,15 @@ def neural_mpc_config(name: str, checkpoint: str | Path = '') -> MPCConfig:
     return config_with_back_off(read_back_off(path), f'{checkpoint_files(path)[1]}: {BACK_OFF}')
 
 
+OUTPUT_CORRECTION = 'output_correction'
+"""The back-off key that is no BoundTightening field: MPCConfig.output_correction, the gain of
+the offset-free correction of the soft bounds. Like a margin it answers one model's errors,
+so it travels with the checkpoint."""
+
+
 def config_with_back_off(back_off: Mapping[str, Any], where: str) -> MPCConfig:
     """NEURAL_MPC with `back_off` (BoundTightening fields as a checkpoint's JSON holds them,
-    any subset) over its tightening.
+    and OUTPUT_CORRECTION; any subset) over its tightening and correction.
 
     Raises:
         ConfigError: an unknown field, a bad value, or a margin that leaves no room inside
@@ -89,9 +95,20 @@ def config_with_back_off(back_off: Mapping[str, Any], where: str) -> MPCConfig:
     """
     if not back_off:
         return NEURAL_MPC
-    tightening = NEURAL_MPC.tightening.with_values(back_off, where)
+    known = [f.name for f in fields(BoundTightening)] + [OUTPUT_CORRECTION]
+    for name, value in back_off.items():
+        require(name in known, f'{where}.{name}', value,
+                f'not a back-off field; expected one of {", ".join(known)}')
+    margins = {k: v for k, v in back_off.items() if k != OUTPUT_CORRECTION}
+    changes: dict[str, Any] = {'tightening': NEURAL_MPC.tightening.with_values(margins, where)}
+    if OUTPUT_CORRECTION in back_off:
+        gain = back_off[OUTPUT_CORRECTION]
+        require(isinstance(gain, (int, float)) and not isinstance(gain, bool)
+                and 0.0 <= gain <= 1.0, f'{where}.{OUTPUT_CORRECTION}', gain,
+                'a gain in [0, 1]')
+        changes[OUTPUT_CORRECTION] = float(gain)
     try:
-        return replace(NEURAL_MPC, tightening=tightening)
+        return replace(NEURAL_MPC, **changes)
     except ConfigError as error:
         raise ConfigError(f'{where}: {error}') from None
 

@@ -1,7 +1,8 @@
 """`greenhouse-ros back-off CHECKPOINT`: the margins the neural MPC plans with for a model.
 
-A network's prediction errors are its own, so the margin that keeps the plant inside the
-bounds despite them travels with the model, in its checkpoint's JSON (checkpoints.BACK_OFF);
+A network's prediction errors are its own, so the margins that keep the plant inside the
+bounds despite them, and the gain of the offset-free correction that moves the bounds by the
+model's last errors, travel with the model, in its checkpoint's JSON (checkpoints.BACK_OFF);
 a checkpoint that carries none plans with NEURAL_MPC's (README, "Back-off"). Without options
 this prints the back-off the neural MPC would plan with; with them it stores the given fields
 over what the checkpoint carries.
@@ -11,8 +12,9 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import fields
+from typing import Any
 
-from greenhouse_ros.control.constraints import BoundTightening
+from greenhouse_ros.control.mpc_config import MPCConfig
 from greenhouse_ros.errors import ConfigError
 
 MARGINS = (('--temp-c', 'temp_c', '°C above the temperature minimum'),
@@ -29,6 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for flag, name, what in MARGINS:
         parser.add_argument(flag, nargs=2, type=float, metavar=('FIRST', 'LAST'), dest=name,
                             help=f'margin at the first and the last stage [{what}]')
+    parser.add_argument('--output-correction', type=float, metavar='GAIN',
+                        dest='output_correction',
+                        help='gain in [0, 1] of the offset-free correction: each step the '
+                             "soft bounds move by the model's filtered one-step error "
+                             '(0: none; MPCConfig.output_correction)')
     parser.add_argument('--clear', action='store_true',
                         help="remove the checkpoint's back-off: the neural MPC then plans "
                              "with NEURAL_MPC's")
@@ -38,9 +45,11 @@ def main(args: argparse.Namespace) -> int:
     from greenhouse_ros.learning.checkpoints import (BACK_OFF, checkpoint_files, read_back_off,
                                                      write_back_off)
     from greenhouse_ros.learning.default_models import DEFAULTS, default_checkpoint
-    from greenhouse_ros.wiring import config_with_back_off
-    given = {name: list(getattr(args, name)) for _, name, _ in MARGINS
-             if getattr(args, name) is not None}
+    from greenhouse_ros.wiring import config_with_back_off, OUTPUT_CORRECTION
+    given: dict[str, Any] = {name: list(getattr(args, name)) for _, name, _ in MARGINS
+                             if getattr(args, name) is not None}
+    if args.output_correction is not None:
+        given[OUTPUT_CORRECTION] = args.output_correction
     shipped = args.checkpoint in DEFAULTS
     path = default_checkpoint(args.checkpoint) if shipped else args.checkpoint
     where = f'{checkpoint_files(path)[1]}: {BACK_OFF}'
@@ -53,16 +62,18 @@ def main(args: argparse.Namespace) -> int:
     config = config_with_back_off(back_off, where)   # refuses a bad one before writing
     if given or args.clear:
         print(f'wrote {write_back_off(path, back_off)}')
-    print(back_off_table(config.tightening, set(back_off)))
+    print(back_off_table(config, set(back_off)))
     return 0
 
 
-def back_off_table(tightening: BoundTightening, carried: set[str]) -> str:
-    """Markdown: each field of the back-off, and whether the checkpoint carries it."""
+def back_off_table(config: MPCConfig, carried: set[str]) -> str:
+    """Markdown: each field of the back-off (the margins, then the correction's gain), and
+    whether the checkpoint carries it."""
+    from greenhouse_ros.wiring import OUTPUT_CORRECTION
     rows = ['| field | first stage (or value) | last stage | from |', '|---|---:|---:|---|']
-    for f in fields(tightening):
-        value = getattr(tightening, f.name)
+    values = [(f.name, getattr(config.tightening, f.name)) for f in fields(config.tightening)]
+    for name, value in values + [(OUTPUT_CORRECTION, config.output_correction)]:
         first, last = value if isinstance(value, tuple) else (value, '')
-        rows.append(f'| {f.name} | {first} | {last} | '
-                    f'{"checkpoint" if f.name in carried else "default"} |')
+        rows.append(f'| {name} | {first} | {last} | '
+                    f'{"checkpoint" if name in carried else "default"} |')
     return '\n'.join(rows)

@@ -58,7 +58,9 @@ class NMPCController(Node):
         if c.model in NEURAL:   # which back-off: the checkpoint's own or NEURAL_MPC's
             primary = getattr(self.controller, 'primary', None)
             neural = f', backend {c.backend}' + (
-                f', back-off {primary.config.tightening.describe()}'
+                f', back-off {primary.config.tightening.describe()}' + (
+                    f', output correction {primary.config.output_correction:g}'
+                    if primary.config.output_correction else '')
                 if isinstance(primary, EconomicMPC) else '')
         self.get_logger().info(f'{self.controller.name}: model {c.model}, horizon {c.horizon}'
                                f'{neural}')

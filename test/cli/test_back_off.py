@@ -34,7 +34,21 @@ def test_back_off_shows_sets_and_clears_a_checkpoints_margins(model, capsys):
     assert read_back_off(model) == {}
 
 
+def test_back_off_sets_the_gain_of_the_offset_free_correction_beside_the_margins(
+        model, capsys):
+    from greenhouse_ros.wiring import neural_mpc_config
+    assert main(['back-off', str(model), '--output-correction', '0.5']) == 0
+    assert '| output_correction | 0.5 |  | checkpoint |' in capsys.readouterr().out
+    assert read_back_off(model) == {'temp_c': [0.15, 0.5], 'output_correction': 0.5}
+    config = neural_mpc_config('lstm', str(model))
+    assert config.output_correction == 0.5 and config.tightening.temp_c == (0.15, 0.5)
+    assert main(['back-off', str(model), '--clear']) == 0
+    assert '| output_correction | 0.0 |  | default |' in capsys.readouterr().out
+
+
 @pytest.mark.parametrize('args, message', [
+    (['MODEL', '--output-correction', '1.5'], r'mpc_back_off.output_correction=1.5: a gain in'),
+    (['MODEL', '--output-correction', 'nan'], r'mpc_back_off.output_correction=nan: a gain in'),
     (['lstm', '--temp-c', '0.1', '0.5'], "checkpoint='lstm': the shipped model is part of"),
     (['MODEL', '--temp-c', '3', '9'], r'lstm_copy.json: mpc_back_off: tightening.temp_c=\(3.0'),
     (['MODEL', '--rh-pct', '-1', '1'], r'mpc_back_off.rh_pct=\[-1.0, 1.0\]: \[first, last\]'),

@@ -334,6 +334,17 @@ def test_a_checkpoint_carries_its_own_back_off_into_the_neural_mpc(tmp_path):
     with pytest.raises(ConfigError,
                        match=r'gru_copy\.json: mpc_back_off: .*temp_c=\(3\.0, 9\.0\)'):
         make_controller('gru', horizon=SHORT, checkpoint=str(model))
+    # The correction's gain answers the model's errors as a margin does: it travels too.
+    write_back_off(model, {'output_correction': 0.25})
+    corrected = make_controller('gru', horizon=SHORT, checkpoint=str(model)).primary.config
+    assert corrected == replace(plain.primary.config, output_correction=0.25)
+    assert controller_identity('gru', horizon=SHORT, checkpoint=str(model))['settings'] == (
+        repr(corrected))
+    write_back_off(model, {'output_corection': 0.25})
+    with pytest.raises(ConfigError, match=r'gru_copy\.json: mpc_back_off.output_corection=0.25: '
+                                          r'not a back-off field; expected one of temp_c, .*'
+                                          r'output_correction'):
+        make_controller('gru', horizon=SHORT, checkpoint=str(model))
 
 
 def test_generated_code_compiles_the_primarys_functions_and_is_in_its_identity(monkeypatch):
