@@ -106,6 +106,29 @@ def test_run_mpc_matches_the_in_process_simulator(ros_env, tmp_path, days, layou
     np.testing.assert_array_equal(csv.y, bag.trajectory.y)
 
 
+def test_run_gru_matches_the_in_process_simulator(ros_env, tmp_path):
+    """The neural MPC through the graph steers as in process, bit for bit: the controller
+    node carries what the loop carries from step to step (the warm start, the history
+    window, and the shipped GRU's offset-free correction, the filtered error of its last
+    prediction)."""
+    out = tmp_path / 'run'
+    result = subprocess.run([executable('greenhouse-ros'), 'run', '--controller', 'gru',
+                             '--days', '0.5', '--horizon', '6', '--out', str(out),
+                             '--no-figures', '--timeout-s', '400'],
+                            env=ros_env, capture_output=True, text=True, timeout=500)
+    assert result.returncode == 0, result.stderr + '\n'.join(
+        p.read_text() for p in (out / 'logs').glob('*.log'))
+    assert 'output correction 0.5' in (out / 'logs' / 'nmpc_controller.log').read_text()
+    bag = read_bag(out / 'run.mcap')
+    assert bag.trajectory.meta['conflicting_messages'] == 0
+    controller = make_controller('gru', horizon=6)
+    reference = run_closed_loop(controller, make_weather('synthetic', days=0.5),
+                                forecast_steps=6)
+    assert reference.ok.all()   # every step the network's own plan: no fallback hides it
+    assert np.abs(controller.primary.output_bias).max() > 0   # the correction was at work
+    assert_same_trajectory(bag.trajectory, reference)
+
+
 @pytest.mark.slow   # three C builds of a few seconds each
 def test_run_with_generated_code_compiles_in_the_controller_and_matches_simulate(
         ros_env, tmp_path, monkeypatch):
