@@ -110,8 +110,9 @@ class MPCConfig:
     filtered, b <- (1 - gain) b + gain (y(k) - y_hat(k|k-1)), and every stage's soft bounds
     on CO2, temperature and RH move by -b (an output-disturbance model held constant over the
     horizon, as in DMC): a model that under-predicts humidity in the weather at hand plans
-    that much further inside the RH maximum. Off in NEURAL_MPC: with the shipped GRU it
-    changed EPI by 0.1 % and humidity violations either way (README, "Offset-free")."""
+    that much further inside the RH maximum. Off in NEURAL_MPC (with the GRU of 2026-12-18 it
+    changed EPI by 0.1 % and humidity violations either way); the GRU default carries 0.5 in
+    its checkpoint's back-off with a smaller temperature margin (README, "Offset-free")."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',

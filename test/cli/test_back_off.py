@@ -23,6 +23,7 @@ def test_back_off_shows_sets_and_clears_a_checkpoints_margins(model, capsys):
     assert main(['back-off', 'lstm']) == 0
     shown = capsys.readouterr().out
     assert '| temp_c | 0.15 | 0.5 | checkpoint |' in shown
+    assert '| output_correction | 0.0 |  | default |' in shown
     assert '| rh_pct | 0.5 | 1.0 | default |' in shown
     assert main(['back-off', str(model), '--rh-pct', '0.3', '0.8', '--co2-ppm', '10', '20']) == 0
     out = capsys.readouterr().out
@@ -37,11 +38,11 @@ def test_back_off_shows_sets_and_clears_a_checkpoints_margins(model, capsys):
 def test_back_off_sets_the_gain_of_the_offset_free_correction_beside_the_margins(
         model, capsys):
     from greenhouse_ros.wiring import neural_mpc_config
-    assert main(['back-off', str(model), '--output-correction', '0.5']) == 0
-    assert '| output_correction | 0.5 |  | checkpoint |' in capsys.readouterr().out
-    assert read_back_off(model) == {'temp_c': [0.15, 0.5], 'output_correction': 0.5}
+    assert main(['back-off', str(model), '--output-correction', '0.25']) == 0
+    assert '| output_correction | 0.25 |  | checkpoint |' in capsys.readouterr().out
+    assert read_back_off(model) == {'temp_c': [0.15, 0.5], 'output_correction': 0.25}
     config = neural_mpc_config('lstm', str(model))
-    assert config.output_correction == 0.5 and config.tightening.temp_c == (0.15, 0.5)
+    assert config.output_correction == 0.25 and config.tightening.temp_c == (0.15, 0.5)
     assert main(['back-off', str(model), '--clear']) == 0
     assert '| output_correction | 0.0 |  | default |' in capsys.readouterr().out
 

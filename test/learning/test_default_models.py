@@ -193,14 +193,20 @@ def test_the_gru_default_meets_both_dry_weight_response_targets_and_every_gate()
 
 
 def test_each_shipped_default_plans_with_the_back_off_it_was_measured_with():
-    # The GRU default needs NEURAL_MPC's 0.22 °C at the first stage (it missed the night bound
-    # at dusk with 0.15); the LSTM default kept more of MPC24's gain with 0.15 at the same
-    # violations (README, Table 5), so its checkpoint carries that and nothing else.
+    # The GRU default plans with the offset-free correction at gain 0.5, which lets it keep
+    # 0.12 °C inside the temperature minimum at the first stage (NEURAL_MPC: 0.22 and no
+    # correction, for a model that carries none); the LSTM default kept more of MPC24's gain
+    # with 0.15 and without the correction (which cost its long horizons on paper-week), so
+    # its checkpoint carries that margin and nothing else (MODEL_CARD.md).
     from dataclasses import replace
 
     from greenhouse_ros.wiring import make_controller, NEURAL_MPC, neural_mpc_config
-    assert neural_mpc_config('gru') is NEURAL_MPC and NEURAL_MPC.tightening.temp_c == (0.22, 0.5)
+    assert neural_mpc_config('gru') == replace(
+        NEURAL_MPC, output_correction=0.5,
+        tightening=replace(NEURAL_MPC.tightening, temp_c=(0.12, 0.5)))
+    assert NEURAL_MPC.tightening.temp_c == (0.22, 0.5) and NEURAL_MPC.output_correction == 0
     lstm = neural_mpc_config('lstm')
-    assert lstm.tightening == replace(NEURAL_MPC.tightening, temp_c=(0.15, 0.5))
-    assert replace(lstm, tightening=NEURAL_MPC.tightening) == NEURAL_MPC
-    assert make_controller('lstm', horizon=6).primary.ocp.margins['temp_low'][0] == 0.15
+    assert lstm == replace(NEURAL_MPC,
+                           tightening=replace(NEURAL_MPC.tightening, temp_c=(0.15, 0.5)))
+    lstm6 = make_controller('lstm', horizon=6).primary
+    assert lstm6.ocp.margins['temp_low'][0] == 0.15 and lstm6.config.output_correction == 0

@@ -321,7 +321,7 @@ def test_on_policy_episodes_run_the_neural_mpc_under_the_cycles_conditions():
     from greenhouse_ros.closed_loop import run_closed_loop
     from greenhouse_ros.control import OutputBounds
     from greenhouse_ros.learning.dataset import _open, plan_scenarios, run_episode
-    from greenhouse_ros.wiring import make_controller, NEURAL_MPC
+    from greenhouse_ros.wiring import make_controller, neural_mpc_config
     plain = plan_scenarios(['synthetic:3'], days=40, seed=1, excitation=1)
     mixed = plan_scenarios(['synthetic:3'], days=40, seed=1, excitation=1, on_policy=('gru',))
     assert [s for s in mixed if s.policy != 'gru'] == plain   # the other episodes unchanged
@@ -335,8 +335,9 @@ def test_on_policy_episodes_run_the_neural_mpc_under_the_cycles_conditions():
     episode = run_episode(short)
     bounds = OutputBounds(night_temp_c=short.night_temp_c, day_temp_c=short.day_temp_c,
                           rh_max_pct=short.rh_max_pct)
-    controller = make_controller('gru', mpc_config=replace(NEURAL_MPC, bounds=bounds,
-                                                           parallel_threads=1))
+    # The shipped GRU's own back-off (its margins and output correction) with the cycle's bounds.
+    controller = make_controller('gru', mpc_config=replace(neural_mpc_config('gru'),
+                                                           bounds=bounds, parallel_threads=1))
     weather = _open(short.weather, datetime(2014, 3, 1), short.days)
     expected = run_closed_loop(controller, weather, x0=np.array(short.x0), forecast_steps=24)
     np.testing.assert_array_equal(episode.u[:-1], expected.u[:-1])

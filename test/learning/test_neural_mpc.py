@@ -311,6 +311,7 @@ def test_a_checkpoint_carries_its_own_back_off_into_the_neural_mpc(tmp_path):
     for source, copy in zip(checkpoint_files(default_checkpoint('gru')),
                             checkpoint_files(model)):
         shutil.copyfile(source, copy)
+    write_back_off(model, None)   # a model of its own, measured for nothing yet
     plain = make_controller('gru', horizon=SHORT, checkpoint=str(model))
     assert plain.primary.config.tightening == NEURAL_MPC.tightening
     before = controller_identity('gru', horizon=SHORT, checkpoint=str(model))

@@ -92,9 +92,15 @@ def test_declare_config_accepts_an_integer_for_a_float_and_validates():
 
 
 @pytest.mark.ros
-def test_the_controller_node_logs_the_back_off_it_plans_with(capfd):
-    # The LSTM default carries its own first-stage margin (0.15 °C, not NEURAL_MPC's 0.22):
-    # a run's log says which one its controller plans with.
+@pytest.mark.parametrize('model, line', [
+    ('lstm', 'lstm6: model lstm, horizon 6, backend casadi, back-off Tmin +0.15->0.5 °C, '
+             'RH max -0.5->1 %, Tmax -0.2->0.2 °C by day, CO2 max -15->15 ppm\n'),
+    ('gru', 'gru6: model gru, horizon 6, backend casadi, back-off Tmin +0.12->0.5 °C, '
+            'RH max -0.5->1 %, Tmax -0.2->0.2 °C by day, CO2 max -15->15 ppm, '
+            'output correction 0.5\n')])
+def test_the_controller_node_logs_the_back_off_it_plans_with(capfd, model, line):
+    # Each default carries its own first-stage margin (the LSTM's 0.15 °C, the GRU's 0.12
+    # with its output correction; NEURAL_MPC has 0.22 and none): a run's log says which.
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -104,12 +110,11 @@ def test_the_controller_node_logs_the_back_off_it_plans_with(capfd):
     rclpy.init(context=context)
     try:
         node = NMPCController(context=context, parameter_overrides=[
-            Parameter('model', value='lstm'), Parameter('horizon', value=6)])
+            Parameter('model', value=model), Parameter('horizon', value=6)])
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-    assert ('lstm6: model lstm, horizon 6, backend casadi, back-off Tmin +0.15->0.5 °C, '
-            'RH max -0.5->1 %') in capfd.readouterr().err
+    assert line in capfd.readouterr().err
 
 
 def test_single_process_run_gives_greenhouse_graph_each_nodes_own_parameters(tmp_path):
