@@ -280,23 +280,25 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
                         else None)
             if expected is None:
                 continue
-            decoder = decoders.get(channel.id)
+            decoder: Any = decoders.get(channel.id)   # bytes -> Sample, or a ROS message
             if decoder is None:
                 schema = schemas.get(channel.schema_id)
                 if schema is None or schema.name != expected:
                     raise BagFormatError(f'{path}: {channel.topic} has schema '
                                          f'{getattr(schema, "name", None)!r}, expected '
                                          f'{expected}')
-                decoder = decoders[channel.id] = factory.decoder_for(
-                    channel.message_encoding, schema)
+                # The contract's topics are read by the nodes' own reader (bag/cdr.py), so the
+                # scorer takes or refuses a message's bytes exactly as the recorder did.
+                decoder = decoders[channel.id] = (
+                    (readers[channel.topic].read if channel.message_encoding == 'cdr' else None)
+                    if expected == contract.FLOAT64_MULTI_ARRAY
+                    else factory.decoder_for(channel.message_encoding, schema))
                 if decoder is None:
                     raise BagFormatError(f'{path}: cannot decode {channel.message_encoding!r} '
                                          f'with {schema.encoding!r} schemas')
             if expected == contract.FLOAT64_MULTI_ARRAY:
-                # The nodes' own reading (bag/cdr.py): the scorer takes or refuses a message's
-                # bytes exactly as the recorder did.
                 try:
-                    sample = readers[channel.topic].read(record.data)
+                    sample = decoder(record.data)
                 except ContractError:
                     rejected += 1
                     continue

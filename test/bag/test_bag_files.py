@@ -198,6 +198,18 @@ def test_foreign_files_get_a_clear_error(tmp_path):
         read_bag(other)
     with pytest.raises(FileNotFoundError, match='bag not found'):
         read_bag(tmp_path / 'missing.mcap')
+    # A contract topic in another encoding than CDR: named, not read as CDR.
+    json_bag = tmp_path / 'json.mcap'
+    with json_bag.open('wb') as f:
+        writer = RawWriter(f)
+        writer.start(profile='ros2')
+        schema = writer.register_schema(contract.FLOAT64_MULTI_ARRAY, 'ros2msg',
+                                        message_definition(contract.FLOAT64_MULTI_ARRAY).encode())
+        channel = writer.register_channel(contract.MEASUREMENT.name, 'json', schema)
+        writer.add_message(channel, 0, b'{"data": [1, 2, 3, 4]}', 0)
+        writer.finish()
+    with pytest.raises(BagFormatError, match=r"cannot decode 'json' with 'ros2msg' schemas"):
+        read_bag(json_bag)
 
 
 def test_schema_text_is_the_full_concatenated_definition():
