@@ -17,6 +17,7 @@ from greenhouse_ros.control import (EconomicMPC, MPCConfig, RuleBasedController,
 from greenhouse_ros.control.base import Controller
 from greenhouse_ros.control.constraints import BoundTightening
 from greenhouse_ros.control.fallback import FallbackChain
+from greenhouse_ros.control.mpc_config import CORRECTION_MODES
 from greenhouse_ros.control.oracle import OracleConfig, OracleController
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.weather import DEFAULT_START, load_weather, synthetic_weather, Weather
@@ -81,14 +82,17 @@ def neural_mpc_config(name: str, checkpoint: str | Path = '') -> MPCConfig:
 
 
 OUTPUT_CORRECTION = 'output_correction'
-"""The back-off key that is no BoundTightening field: MPCConfig.output_correction, the gain of
-the offset-free correction of the soft bounds. Like a margin it answers one model's errors,
-so it travels with the checkpoint."""
+"""A back-off key that is no BoundTightening field: MPCConfig.output_correction, the gain of
+the offset-free correction. Like a margin it answers one model's errors, so it travels with
+the checkpoint."""
+CORRECTION_MODE = 'correction_mode'
+"""The other such key: MPCConfig.correction_mode, where that correction goes ('bounds' or
+'window')."""
 
 
 def config_with_back_off(back_off: Mapping[str, Any], where: str) -> MPCConfig:
     """NEURAL_MPC with `back_off` (BoundTightening fields as a checkpoint's JSON holds them,
-    and OUTPUT_CORRECTION; any subset) over its tightening and correction.
+    OUTPUT_CORRECTION and CORRECTION_MODE; any subset) over its tightening and correction.
 
     Raises:
         ConfigError: an unknown field, a bad value, or a margin that leaves no room inside
@@ -96,11 +100,12 @@ def config_with_back_off(back_off: Mapping[str, Any], where: str) -> MPCConfig:
     """
     if not back_off:
         return NEURAL_MPC
-    known = [f.name for f in fields(BoundTightening)] + [OUTPUT_CORRECTION]
+    correction = (OUTPUT_CORRECTION, CORRECTION_MODE)
+    known = [f.name for f in fields(BoundTightening)] + list(correction)
     for name, value in back_off.items():
         require(name in known, f'{where}.{name}', value,
                 f'not a back-off field; expected one of {", ".join(known)}')
-    margins = {k: v for k, v in back_off.items() if k != OUTPUT_CORRECTION}
+    margins = {k: v for k, v in back_off.items() if k not in correction}
     changes: dict[str, Any] = {'tightening': NEURAL_MPC.tightening.with_values(margins, where)}
     if OUTPUT_CORRECTION in back_off:
         gain = back_off[OUTPUT_CORRECTION]
@@ -108,6 +113,11 @@ def config_with_back_off(back_off: Mapping[str, Any], where: str) -> MPCConfig:
                 and 0.0 <= gain <= 1.0, f'{where}.{OUTPUT_CORRECTION}', gain,
                 'a gain in [0, 1]')
         changes[OUTPUT_CORRECTION] = float(gain)
+    if CORRECTION_MODE in back_off:
+        mode = back_off[CORRECTION_MODE]
+        require(mode in CORRECTION_MODES, f'{where}.{CORRECTION_MODE}', mode,
+                f'one of {", ".join(CORRECTION_MODES)}')
+        changes[CORRECTION_MODE] = mode
     try:
         return replace(NEURAL_MPC, **changes)
     except ConfigError as error:

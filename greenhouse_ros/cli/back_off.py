@@ -1,9 +1,10 @@
 """`greenhouse-ros back-off CHECKPOINT`: the margins the neural MPC plans with for a model.
 
 A network's prediction errors are its own, so the margins that keep the plant inside the
-bounds despite them, and the gain of the offset-free correction that moves the bounds by the
-model's last errors, travel with the model, in its checkpoint's JSON (checkpoints.BACK_OFF);
-a checkpoint that carries none plans with NEURAL_MPC's (README, "Back-off"). Without options
+bounds despite them, and the gain and mode of the offset-free correction by the model's last
+errors (of the bounds, or of every stage's prediction), travel with the model, in its
+checkpoint's JSON (checkpoints.BACK_OFF); a checkpoint that carries none plans with
+NEURAL_MPC's (README, "Back-off"). Without options
 this prints the back-off the neural MPC would plan with; with them it stores the given fields
 over what the checkpoint carries.
 """
@@ -14,7 +15,7 @@ import argparse
 from dataclasses import fields
 from typing import Any
 
-from greenhouse_ros.control.mpc_config import MPCConfig
+from greenhouse_ros.control.mpc_config import CORRECTION_MODES, MPCConfig
 from greenhouse_ros.errors import ConfigError
 
 MARGINS = (('--temp-c', 'temp_c', '°C above the temperature minimum'),
@@ -36,6 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='gain in [0, 1] of the offset-free correction: each step the '
                              "soft bounds move by the model's filtered one-step error "
                              '(0: none; MPCConfig.output_correction)')
+    parser.add_argument('--correction-mode', metavar='|'.join(CORRECTION_MODES),
+                        dest='correction_mode',
+                        help="where that correction goes: 'bounds' moves the soft bounds, "
+                             "'window' adds the error to every stage's prediction "
+                             '(MPCConfig.correction_mode)')
     parser.add_argument('--clear', action='store_true',
                         help="remove the checkpoint's back-off: the neural MPC then plans "
                              "with NEURAL_MPC's")
@@ -45,11 +51,12 @@ def main(args: argparse.Namespace) -> int:
     from greenhouse_ros.learning.checkpoints import (BACK_OFF, checkpoint_files, read_back_off,
                                                      write_back_off)
     from greenhouse_ros.learning.default_models import DEFAULTS, default_checkpoint
-    from greenhouse_ros.wiring import config_with_back_off, OUTPUT_CORRECTION
+    from greenhouse_ros.wiring import config_with_back_off, CORRECTION_MODE, OUTPUT_CORRECTION
     given: dict[str, Any] = {name: list(getattr(args, name)) for _, name, _ in MARGINS
                              if getattr(args, name) is not None}
-    if args.output_correction is not None:
-        given[OUTPUT_CORRECTION] = args.output_correction
+    for name in (OUTPUT_CORRECTION, CORRECTION_MODE):
+        if getattr(args, name) is not None:
+            given[name] = getattr(args, name)
     shipped = args.checkpoint in DEFAULTS
     path = default_checkpoint(args.checkpoint) if shipped else args.checkpoint
     where = f'{checkpoint_files(path)[1]}: {BACK_OFF}'
@@ -67,12 +74,14 @@ def main(args: argparse.Namespace) -> int:
 
 
 def back_off_table(config: MPCConfig, carried: set[str]) -> str:
-    """Markdown: each field of the back-off (the margins, then the correction's gain), and
-    whether the checkpoint carries it."""
-    from greenhouse_ros.wiring import OUTPUT_CORRECTION
+    """Markdown: each field of the back-off (the margins, then the correction's gain and
+    mode), and whether the checkpoint carries it."""
+    from greenhouse_ros.wiring import CORRECTION_MODE, OUTPUT_CORRECTION
     rows = ['| field | first stage (or value) | last stage | from |', '|---|---:|---:|---|']
     values = [(f.name, getattr(config.tightening, f.name)) for f in fields(config.tightening)]
-    for name, value in values + [(OUTPUT_CORRECTION, config.output_correction)]:
+    values += [(OUTPUT_CORRECTION, config.output_correction),
+               (CORRECTION_MODE, config.correction_mode)]
+    for name, value in values:
         first, last = value if isinstance(value, tuple) else (value, '')
         rows.append(f'| {name} | {first} | {last} | '
                     f'{"checkpoint" if name in carried else "default"} |')

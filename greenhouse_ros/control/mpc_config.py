@@ -13,6 +13,7 @@ from greenhouse_ros.errors import require
 
 SOLVERS = ('ipopt', 'rti', 'fatrop')
 DRY_WEIGHT_OBJECTIVES = ('sum', 'terminal')
+CORRECTION_MODES = ('bounds', 'window')
 RTI_METHODS = ('sqpmethod', 'direct')
 HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
 
@@ -113,6 +114,12 @@ class MPCConfig:
     that much further inside the RH maximum. Off in NEURAL_MPC (with the GRU of 2026-12-18 it
     changed EPI by 0.1 % and humidity violations either way); the GRU default carries 0.5 in
     its checkpoint's back-off with a smaller temperature margin (README, "Offset-free")."""
+    correction_mode: str = 'bounds'
+    """Where output_correction's filtered error b goes. 'bounds': every stage's soft bounds
+    move by -b (above). 'window': into the prediction itself, y(k+j+1) = f(window_j) + b at
+    every stage of a window model's lifted roll-out, and so into the windows after it: a
+    model whose one-step error is biased drifts by that bias a step along the horizon, which
+    this corrects where the bound shift moves only a constant; the bounds stay put."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',
@@ -144,6 +151,8 @@ class MPCConfig:
         require(self.move_weight >= 0, 'move_weight', self.move_weight, '>= 0')
         require(0 <= self.output_correction <= 1, 'output_correction', self.output_correction,
                 'in [0, 1]')
+        require(self.correction_mode in CORRECTION_MODES, 'correction_mode',
+                self.correction_mode, f'one of {CORRECTION_MODES}')
         require(self.dry_weight_objective in DRY_WEIGHT_OBJECTIVES, 'dry_weight_objective',
                 self.dry_weight_objective, f'one of {DRY_WEIGHT_OBJECTIVES}')
         require(self.rti_method in RTI_METHODS, 'rti_method', self.rti_method,

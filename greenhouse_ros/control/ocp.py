@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from greenhouse_ros.control.mpc_config import MPCConfig
 from greenhouse_ros.control.prediction import PredictionModel
+from greenhouse_ros.errors import require
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
 # Soft bounds: (name, output index, sense: +1 upper / -1 lower, normalising range).
@@ -64,7 +65,8 @@ class WarmStart:
 
 class EconomicOCP:
     """The horizon's NLP over any PredictionModel: min f(x, p) s.t. lbg <= g(x, p) <= ubg,
-    lbx <= x <= ubx, with p = (z0, the forecast, y1 now)."""
+    lbx <= x <= ubx, with p = (z0, the forecast, y1 now, and with correction_mode 'window'
+    the output bias)."""
 
     def __init__(self, prediction: PredictionModel, config: MPCConfig):
         self.prediction, self.config = prediction, config
@@ -95,10 +97,17 @@ class EconomicOCP:
         scale_l = ca.DM(lifted_scale)
         lifted = ca.diag(scale_l) @ zs if multiple else zs
         y_next_sym = ca.MX.sym('y_next', 4, n if self.lift_outputs else 0)
+        self.window_correction = c.correction_mode == 'window' and c.output_correction > 0
+        require(self.lift_outputs or not self.window_correction, 'correction_mode',
+                c.correction_mode, f'a window model with multiple shooting, not '
+                f'{type(self.prediction).__name__} with shooting={c.shooting!r}')
+        bias = ca.MX.sym('output_bias', 4 if self.window_correction else 0)
         if self.lift_outputs:
             y = lifted
             windows = self._windows(z0, u, y, d)
-            defects = [ca.vec((y_next_sym - y) / ca.repmat(scale_l, 1, n))]
+            y_next_corrected = (y_next_sym + ca.repmat(bias, 1, n) if self.window_correction
+                                else y_next_sym)
+            defects = [ca.vec((y_next_corrected - y) / ca.repmat(scale_l, 1, n))]
         elif multiple:
             z_start = ca.horzcat(z0, lifted[:, :-1])
             z_next, y = self._map(self.prediction.transition)(z_start, u, d)
@@ -117,7 +126,7 @@ class EconomicOCP:
                             for i, (_, row, sense, rng) in enumerate(SOFT_ROWS)])
         moves = ca.horzcat(w[:, 0], w[:, 1:] - w[:, :-1])   # the first move is against u_prev
         self.x = ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s))
-        self.p = ca.vertcat(z0, ca.vec(d), y1_now)
+        self.p = ca.vertcat(z0, ca.vec(d), y1_now, bias)
         g = ca.vertcat(ca.vec(moves), *defects, ca.vec(soft))
         f = (cost + penalty) / scale
         if c.move_weight:   # moves within the plan; the first one is rate-limited only
@@ -221,7 +230,8 @@ class EconomicOCP:
         multipliers of `warm`): z0 the model's initial condition, d_fc the forecast (N, 4),
         y_now the measured outputs, u_prev the applied input, night (N,) by the forecast,
         output_bias (4,) the estimated error of the predicted outputs (config
-        output_correction), which moves every soft bound by its negative."""
+        output_correction), which moves every soft bound by its negative, or with
+        correction_mode 'window' is added to every stage's prediction."""
         c, n = self.config, self.config.horizon
         rate = c.limits.rate_fraction
         w_prev = u_prev / self.u_max
@@ -245,15 +255,20 @@ class EconomicOCP:
                   'temp_low': tmin + m['temp_low'], 'temp_high': tmax - temp_high,
                   'rh_low': np.full(n, c.bounds.rh_min_pct),
                   'rh_high': c.bounds.rh_max_pct - m['rh_high']}
-        if output_bias is not None:   # plan y_hat + b inside the bounds: y_hat inside bounds - b
+        if output_bias is not None and not self.window_correction:
+            # plan y_hat + b inside the bounds: y_hat inside the bounds - b
             for name, row, _, _ in SOFT_ROWS:
                 limits[name] = limits[name] - output_bias[row]
         soft_high = np.array([sense * limits[name] / rng for name, _, sense, rng in SOFT_ROWS])
         lbg = np.r_[move_low.T.ravel(), np.zeros(nz_total), np.full(NS * n, -np.inf)]
         ubg = np.r_[move_high.T.ravel(), np.zeros(nz_total), soft_high.T.ravel()]
+        bias = np.zeros(4 if self.window_correction else 0)
+        if self.window_correction and output_bias is not None:
+            bias = np.asarray(output_bias, dtype=float)
         start = (self._shifted(warm.x, self.blocks) if warm is not None
-                 else self._cold_start(z0, w_prev, d_fc))
-        arguments = {'x0': np.clip(start, lbx, ubx), 'p': np.r_[z0, d_fc.ravel(), y_now[0]],
+                 else self._cold_start(z0, w_prev, d_fc, bias))
+        arguments = {'x0': np.clip(start, lbx, ubx),
+                     'p': np.r_[z0, d_fc.ravel(), y_now[0], bias],
                      'lbx': lbx, 'ubx': ubx, 'lbg': lbg, 'ubg': ubg}
         if warm is not None:
             arguments['lam_x0'] = self._shifted(warm.lam_x, self.blocks)
@@ -276,15 +291,37 @@ class EconomicOCP:
             parts.append(np.hstack([block[:, 1:], block[:, -1:]]).T.ravel())
         return np.concatenate(parts)
 
-    def _cold_start(self, z0: NDArray, w_prev: NDArray, d_fc: NDArray) -> NDArray:
-        """The applied input held over the horizon, and the states along it, so the defects
-        start at zero."""
+    def _cold_start(self, z0: NDArray, w_prev: NDArray, d_fc: NDArray,
+                    bias: NDArray) -> NDArray:
+        """The applied input held over the horizon, and the states along it (with the
+        window correction's bias, if any), so the defects start at zero."""
         n = self.config.horizon
         w = np.tile(w_prev[:, None], (1, n))
         parts = [w.T.ravel()]
         if self.blocks['z'][1]:
-            z, y = self.rollout(z0, w * self.u_max[:, None], d_fc.T)
-            lifted = np.asarray(y if self.lift_outputs else z)
+            u = w * self.u_max[:, None]
+            if self.window_correction:
+                lifted = self._corrected_rollout(z0, u, d_fc.T, bias)
+            else:
+                z, y = self.rollout(z0, u, d_fc.T)
+                lifted = np.asarray(y if self.lift_outputs else z)
             parts.append((lifted / self.lifted_scale[:, None]).T.ravel())
         parts.append(np.zeros(NS * n))
         return np.concatenate(parts)
+
+    def _corrected_rollout(self, z0: NDArray, u: NDArray, d: NDArray,
+                           bias: NDArray) -> NDArray:
+        """y(k+1..k+N) (4, N) of a window model along u (3, N) and d (4, N), each step's
+        network output plus the bias, as the lifted defects of correction_mode 'window'
+        define them."""
+        model = cast(WindowModel, self.prediction)
+        n_past = 11 * (model.window - 1)
+        columns = list(np.asarray(z0[:n_past], float).reshape(model.window - 1, 11))
+        y = np.asarray(z0[n_past:], dtype=float)
+        predicted = []
+        for j in range(self.config.horizon):
+            columns.append(np.r_[u[:, j], y, d[:, j]])
+            window = np.array(columns[-model.window:]).T
+            y = np.asarray(model.network(window), dtype=float).ravel() + bias
+            predicted.append(y)
+        return np.array(predicted).T

@@ -25,7 +25,8 @@ from greenhouse_ros.learning.scaling import MinMaxScaler
 FORMAT = 'greenhouse_ros.predictor/1'
 BACK_OFF = 'mpc_back_off'
 """Key of a checkpoint's back-off in its JSON: BoundTightening fields (pairs as lists) and
-the gain of the offset-free correction (`output_correction`, MPCConfig's), any subset, that
+the gain and mode of the offset-free correction (`output_correction`, `correction_mode`,
+MPCConfig's), any subset, that
 the neural MPC predicting with this model plans with in place of NEURAL_MPC's
 (wiring.neural_mpc_config). A margin is a property of a model's errors, so it travels with
 the model; `greenhouse-ros back-off` shows and sets it."""

@@ -59,7 +59,8 @@ class NMPCController(Node):
             primary = getattr(self.controller, 'primary', None)
             neural = f', backend {c.backend}' + (
                 f', back-off {primary.config.tightening.describe()}' + (
-                    f', output correction {primary.config.output_correction:g}'
+                    f', output correction {primary.config.output_correction:g} '
+                    f'({primary.config.correction_mode})'
                     if primary.config.output_correction else '')
                 if isinstance(primary, EconomicMPC) else '')
         self.get_logger().info(f'{self.controller.name}: model {c.model}, horizon {c.horizon}'

@@ -1,5 +1,6 @@
 """`greenhouse-ros back-off` as a user runs it: show, set, clear, and refuse."""
 
+from dataclasses import replace
 import re
 import shutil
 
@@ -24,6 +25,7 @@ def test_back_off_shows_sets_and_clears_a_checkpoints_margins(model, capsys):
     shown = capsys.readouterr().out
     assert '| temp_c | 0.15 | 0.5 | checkpoint |' in shown
     assert '| output_correction | 0.0 |  | default |' in shown
+    assert '| correction_mode | bounds |  | default |' in shown
     assert '| rh_pct | 0.5 | 1.0 | default |' in shown
     assert main(['back-off', str(model), '--rh-pct', '0.3', '0.8', '--co2-ppm', '10', '20']) == 0
     out = capsys.readouterr().out
@@ -43,6 +45,10 @@ def test_back_off_sets_the_gain_of_the_offset_free_correction_beside_the_margins
     assert read_back_off(model) == {'temp_c': [0.15, 0.5], 'output_correction': 0.25}
     config = neural_mpc_config('lstm', str(model))
     assert config.output_correction == 0.25 and config.tightening.temp_c == (0.15, 0.5)
+    assert config.correction_mode == 'bounds'
+    assert main(['back-off', str(model), '--correction-mode', 'window']) == 0
+    assert '| correction_mode | window |  | checkpoint |' in capsys.readouterr().out
+    assert neural_mpc_config('lstm', str(model)) == replace(config, correction_mode='window')
     assert main(['back-off', str(model), '--clear']) == 0
     assert '| output_correction | 0.0 |  | default |' in capsys.readouterr().out
 
@@ -50,6 +56,8 @@ def test_back_off_sets_the_gain_of_the_offset_free_correction_beside_the_margins
 @pytest.mark.parametrize('args, message', [
     (['MODEL', '--output-correction', '1.5'], r'mpc_back_off.output_correction=1.5: a gain in'),
     (['MODEL', '--output-correction', 'nan'], r'mpc_back_off.output_correction=nan: a gain in'),
+    (['MODEL', '--correction-mode', 'state'],
+     r"mpc_back_off.correction_mode='state': one of bounds, window"),
     (['lstm', '--temp-c', '0.1', '0.5'], "checkpoint='lstm': the shipped model is part of"),
     (['MODEL', '--temp-c', '3', '9'], r'lstm_copy.json: mpc_back_off: tightening.temp_c=\(3.0'),
     (['MODEL', '--rh-pct', '-1', '1'], r'mpc_back_off.rh_pct=\[-1.0, 1.0\]: \[first, last\]'),

@@ -159,6 +159,7 @@ def test_warm_start_needs_fewer_iterations():
     ('hessian', 'approximate'), ('max_wall_time_s', 0.0), ('tol', 0.0), ('move_weight', -1.0),
     ('qp_feasibility_tolerance', 0.0), ('rti_method', 'fast'),
     ('mu_init', 0.0), ('warm_start_push', -1.0), ('output_correction', 1.5),
+    ('correction_mode', 'state'),
 ])
 def test_bad_configuration_names_the_field(field, value):
     with pytest.raises(ConfigError, match=f'{field}={value!r}'):

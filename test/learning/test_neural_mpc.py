@@ -274,6 +274,46 @@ def test_single_and_multiple_shooting_pose_the_same_neural_nlp(recorded, weather
         np.testing.assert_allclose(jacobian[:, column], difference, atol=1e-6)
 
 
+def test_the_window_correction_adds_the_bias_to_every_stage_and_leaves_the_bounds(
+        recorded, weather):
+    """correction_mode 'window': each stage's defect is f(window) + b - y, so the plain
+    roll-out misses every defect by exactly b and the corrected one closes them; the soft
+    bounds stay where they are, where the 'bounds' mode moves them by -b."""
+    prediction, n = NeuralPrediction(load_default('gru')), SHORT
+    history = History(y=recorded.y[1:13], u=recorded.u[:12], d=recorded.d[1:13])
+    z0, forecast = prediction.initial_condition(history), weather.forecast(12, n)
+    night = forecast[:, 0] < NIGHT_RADIATION
+    u = np.random.default_rng(5).uniform(0.2, 0.8, (3, n)) * InputLimits().upper[:, None]
+    bias = np.array([0.02, -6.0, 0.15, 0.8])
+    window = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=n, output_correction=0.5,
+                                             correction_mode='window'))
+    ocp = window.ocp
+    _, plain = ocp.rollout(z0, u, forecast.T)
+    plain = np.asarray(plain)
+    np.testing.assert_array_equal(ocp._corrected_rollout(z0, u, forecast.T, np.zeros(4)), plain)
+    corrected = ocp._corrected_rollout(z0, u, forecast.T, bias)
+    np.testing.assert_allclose(corrected[:, 0], plain[:, 0] + bias, rtol=1e-12)
+    assert np.abs(corrected[1, -1] - plain[1, -1]) > 2 * abs(bias[1])   # the drift grows
+    arguments = ocp.arguments(z0, forecast, recorded.y[12], recorded.u[11], night, None, bias)
+    nlp_fg = window.solver.get_function('nlp_fg')
+    for lifted, defect in ((plain, bias), (corrected, np.zeros(4))):
+        x = np.concatenate([(u / ocp.u_max[:, None]).T.ravel(),
+                            (lifted / prediction.y_scale[:, None]).T.ravel(), np.zeros(5 * n)])
+        g = np.asarray(nlp_fg(x, arguments['p'])[1]).ravel()
+        np.testing.assert_allclose(g[3 * n:7 * n].reshape(n, 4),
+                                   np.tile(defect / prediction.y_scale, (n, 1)), atol=1e-9)
+    bounds = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=n, output_correction=0.5))
+    moved = bounds.ocp.arguments(z0, forecast, recorded.y[12], recorded.u[11], night, None,
+                                 bias)
+    unmoved = bounds.ocp.arguments(z0, forecast, recorded.y[12], recorded.u[11], night, None)
+    np.testing.assert_array_equal(arguments['ubg'], unmoved['ubg'])
+    assert not np.array_equal(moved['ubg'], unmoved['ubg'])
+    with pytest.raises(ConfigError, match="correction_mode='window': a window model with "
+                                          'multiple shooting, not NeuralPrediction'):
+        EconomicMPC(prediction, replace(NEURAL_MPC, horizon=n, shooting='single',
+                                        output_correction=0.5, correction_mode='window'))
+
+
 def test_a_controllers_identity_names_the_settings_it_is_built_from():
     # bench table reuses a kept run only when its identity is this one: what the identity
     # names must be what make_controller builds, primary and fallback alike.
@@ -341,10 +381,18 @@ def test_a_checkpoint_carries_its_own_back_off_into_the_neural_mpc(tmp_path):
     assert corrected == replace(plain.primary.config, output_correction=0.25)
     assert controller_identity('gru', horizon=SHORT, checkpoint=str(model))['settings'] == (
         repr(corrected))
+    write_back_off(model, {'output_correction': 0.25, 'correction_mode': 'window'})
+    window = make_controller('gru', horizon=SHORT, checkpoint=str(model)).primary
+    assert window.config == replace(corrected, correction_mode='window')
+    assert window.ocp.window_correction   # the bias is a parameter of every stage
     write_back_off(model, {'output_corection': 0.25})
     with pytest.raises(ConfigError, match=r'gru_copy\.json: mpc_back_off.output_corection=0.25: '
                                           r'not a back-off field; expected one of temp_c, .*'
-                                          r'output_correction'):
+                                          r'output_correction, correction_mode'):
+        make_controller('gru', horizon=SHORT, checkpoint=str(model))
+    write_back_off(model, {'correction_mode': 'state'})
+    with pytest.raises(ConfigError, match="mpc_back_off.correction_mode='state': one of "
+                                          'bounds, window'):
         make_controller('gru', horizon=SHORT, checkpoint=str(model))
 
 
