@@ -53,7 +53,10 @@ class EconomicMPC:
         self._last_start: tuple[NDArray, NDArray] | None = None   # (z0, d) of the last step
         self.output_bias = np.zeros(4)
         """The filtered one-step prediction error of y [g m-2, ppm, °C, %] (config
-        output_correction; zero while it is off)."""
+        output_correction; zero while it is off); with correction_mode 'window_day_night'
+        that of daytime steps."""
+        self.night_bias = np.zeros(4)
+        """...and that of night steps (correction_mode 'window_day_night' only)."""
 
     # ---- per step ----
     def act(self, measurement: Measurement,
@@ -77,9 +80,8 @@ class EconomicMPC:
                 raise _SolveFailed('non-finite initial condition', 0)
             self._correct(last_start, measurement, u_prev)
             self._last_start = (z0, d_fc[0])
-            arguments = self.ocp.arguments(
-                z0, d_fc, measurement.y, u_prev, night, self._warm,
-                self.output_bias if self.config.output_correction else None)
+            arguments = self.ocp.arguments(z0, d_fc, measurement.y, u_prev, night,
+                                           self._warm, self._stage_bias(night))
             solution, reason, iterations = self.solver.solve(arguments,
                                                              cold=self._warm is None)
             x_opt = np.asarray(solution['x'], dtype=float).ravel()
@@ -114,8 +116,21 @@ class EconomicMPC:
         z_last, d_last = last_start
         _, y_hat = self.prediction.transition(z_last, u_prev, d_last)
         error = np.asarray(measurement.y, float) - np.asarray(y_hat, float).ravel()
-        if np.all(np.isfinite(error)):
+        if not np.all(np.isfinite(error)):
+            return
+        if self.config.correction_mode == 'window_day_night' and d_last[0] < NIGHT_RADIATION:
+            self.night_bias = (1 - gain) * self.night_bias + gain * error
+        else:
             self.output_bias = (1 - gain) * self.output_bias + gain * error
+
+    def _stage_bias(self, night: NDArray[np.bool_]) -> NDArray[np.float64] | None:
+        """The correction's bias as the OCP takes it: None while it is off, (4,) for the
+        bounds and 'window', (4, N) by each stage's part of the day for 'window_day_night'."""
+        if not self.config.output_correction:
+            return None
+        if self.config.correction_mode == 'window_day_night':
+            return np.where(night[None, :], self.night_bias[:, None], self.output_bias[:, None])
+        return self.output_bias
 
     def _remember(self, measurement: Measurement, d_now: NDArray[np.float64]) -> None:
         self._history.append((np.asarray(measurement.y, float),

@@ -13,7 +13,7 @@ from greenhouse_ros.errors import require
 
 SOLVERS = ('ipopt', 'rti', 'fatrop')
 DRY_WEIGHT_OBJECTIVES = ('sum', 'terminal')
-CORRECTION_MODES = ('bounds', 'window')
+CORRECTION_MODES = ('bounds', 'window', 'window_day_night')
 RTI_METHODS = ('sqpmethod', 'direct')
 HESSIANS = ('exact', 'limited-memory', 'gauss-newton')
 
@@ -119,7 +119,12 @@ class MPCConfig:
     move by -b (above). 'window': into the prediction itself, y(k+j+1) = f(window_j) + b at
     every stage of a window model's lifted roll-out, and so into the windows after it: a
     model whose one-step error is biased drifts by that bias a step along the horizon, which
-    this corrects where the bound shift moves only a constant; the bounds stay put."""
+    this corrects where the bound shift moves only a constant; the bounds stay put.
+    'window_day_night': the same with two filters, one fed by the errors of daytime steps and
+    one by those of night steps (by the radiation of the weather the prediction was made
+    with), each stage taking the bias of its own part of the day by the forecast: a model's
+    bias by day need not be its bias at night (the GRU default's CO2: +6 ppm a step by day,
+    -2 at night, in its own `paper-week` loop; models/MODEL_CARD.md)."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',

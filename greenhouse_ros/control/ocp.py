@@ -65,8 +65,8 @@ class WarmStart:
 
 class EconomicOCP:
     """The horizon's NLP over any PredictionModel: min f(x, p) s.t. lbg <= g(x, p) <= ubg,
-    lbx <= x <= ubx, with p = (z0, the forecast, y1 now, and with correction_mode 'window'
-    the output bias)."""
+    lbx <= x <= ubx, with p = (z0, the forecast, y1 now, and with a window correction_mode
+    each stage's output bias)."""
 
     def __init__(self, prediction: PredictionModel, config: MPCConfig):
         self.prediction, self.config = prediction, config
@@ -97,16 +97,16 @@ class EconomicOCP:
         scale_l = ca.DM(lifted_scale)
         lifted = ca.diag(scale_l) @ zs if multiple else zs
         y_next_sym = ca.MX.sym('y_next', 4, n if self.lift_outputs else 0)
-        self.window_correction = c.correction_mode == 'window' and c.output_correction > 0
+        self.window_correction = c.correction_mode != 'bounds' and c.output_correction > 0
         require(self.lift_outputs or not self.window_correction, 'correction_mode',
                 c.correction_mode, f'a window model with multiple shooting, not '
                 f'{type(self.prediction).__name__} with shooting={c.shooting!r}')
-        bias = ca.MX.sym('output_bias', 4 if self.window_correction else 0)
+        bias = ca.MX.sym('output_bias', 4 if self.window_correction else 0,
+                         n if self.window_correction else 0)   # one column a stage
         if self.lift_outputs:
             y = lifted
             windows = self._windows(z0, u, y, d)
-            y_next_corrected = (y_next_sym + ca.repmat(bias, 1, n) if self.window_correction
-                                else y_next_sym)
+            y_next_corrected = y_next_sym + bias if self.window_correction else y_next_sym
             defects = [ca.vec((y_next_corrected - y) / ca.repmat(scale_l, 1, n))]
         elif multiple:
             z_start = ca.horzcat(z0, lifted[:, :-1])
@@ -126,7 +126,7 @@ class EconomicOCP:
                             for i, (_, row, sense, rng) in enumerate(SOFT_ROWS)])
         moves = ca.horzcat(w[:, 0], w[:, 1:] - w[:, :-1])   # the first move is against u_prev
         self.x = ca.vertcat(ca.vec(w), ca.vec(zs), ca.vec(s))
-        self.p = ca.vertcat(z0, ca.vec(d), y1_now, bias)
+        self.p = ca.vertcat(z0, ca.vec(d), y1_now, ca.vec(bias))
         g = ca.vertcat(ca.vec(moves), *defects, ca.vec(soft))
         f = (cost + penalty) / scale
         if c.move_weight:   # moves within the plan; the first one is rate-limited only
@@ -230,8 +230,8 @@ class EconomicOCP:
         multipliers of `warm`): z0 the model's initial condition, d_fc the forecast (N, 4),
         y_now the measured outputs, u_prev the applied input, night (N,) by the forecast,
         output_bias (4,) the estimated error of the predicted outputs (config
-        output_correction), which moves every soft bound by its negative, or with
-        correction_mode 'window' is added to every stage's prediction."""
+        output_correction), which moves every soft bound by its negative, or with a window
+        correction_mode is added to every stage's prediction ((4, N): a column a stage)."""
         c, n = self.config, self.config.horizon
         rate = c.limits.rate_fraction
         w_prev = u_prev / self.u_max
@@ -262,13 +262,13 @@ class EconomicOCP:
         soft_high = np.array([sense * limits[name] / rng for name, _, sense, rng in SOFT_ROWS])
         lbg = np.r_[move_low.T.ravel(), np.zeros(nz_total), np.full(NS * n, -np.inf)]
         ubg = np.r_[move_high.T.ravel(), np.zeros(nz_total), soft_high.T.ravel()]
-        bias = np.zeros(4 if self.window_correction else 0)
+        bias = np.zeros((4, n) if self.window_correction else (0, 0))
         if self.window_correction and output_bias is not None:
-            bias = np.asarray(output_bias, dtype=float)
+            bias = np.broadcast_to(np.asarray(output_bias, dtype=float).reshape(4, -1), (4, n))
         start = (self._shifted(warm.x, self.blocks) if warm is not None
                  else self._cold_start(z0, w_prev, d_fc, bias))
         arguments = {'x0': np.clip(start, lbx, ubx),
-                     'p': np.r_[z0, d_fc.ravel(), y_now[0], bias],
+                     'p': np.r_[z0, d_fc.ravel(), y_now[0], bias.T.ravel()],
                      'lbx': lbx, 'ubx': ubx, 'lbg': lbg, 'ubg': ubg}
         if warm is not None:
             arguments['lam_x0'] = self._shifted(warm.lam_x, self.blocks)
@@ -312,9 +312,11 @@ class EconomicOCP:
     def _corrected_rollout(self, z0: NDArray, u: NDArray, d: NDArray,
                            bias: NDArray) -> NDArray:
         """y(k+1..k+N) (4, N) of a window model along u (3, N) and d (4, N), each step's
-        network output plus the bias, as the lifted defects of correction_mode 'window'
-        define them."""
+        network output plus its stage's bias ((4, N), or (4,) for every stage), as the lifted
+        defects of a window correction_mode define them."""
         model = cast(WindowModel, self.prediction)
+        bias = np.broadcast_to(np.asarray(bias, dtype=float).reshape(4, -1),
+                               (4, self.config.horizon))
         n_past = 11 * (model.window - 1)
         columns = list(np.asarray(z0[:n_past], float).reshape(model.window - 1, 11))
         y = np.asarray(z0[n_past:], dtype=float)
@@ -322,6 +324,6 @@ class EconomicOCP:
         for j in range(self.config.horizon):
             columns.append(np.r_[u[:, j], y, d[:, j]])
             window = np.array(columns[-model.window:]).T
-            y = np.asarray(model.network(window), dtype=float).ravel() + bias
+            y = np.asarray(model.network(window), dtype=float).ravel() + bias[:, j]
             predicted.append(y)
         return np.array(predicted).T

@@ -57,7 +57,7 @@ def test_back_off_sets_the_gain_of_the_offset_free_correction_beside_the_margins
     (['MODEL', '--output-correction', '1.5'], r'mpc_back_off.output_correction=1.5: a gain in'),
     (['MODEL', '--output-correction', 'nan'], r'mpc_back_off.output_correction=nan: a gain in'),
     (['MODEL', '--correction-mode', 'state'],
-     r"mpc_back_off.correction_mode='state': one of bounds, window"),
+     r"mpc_back_off.correction_mode='state': one of bounds, window, window_day_night"),
     (['lstm', '--temp-c', '0.1', '0.5'], "checkpoint='lstm': the shipped model is part of"),
     (['MODEL', '--temp-c', '3', '9'], r'lstm_copy.json: mpc_back_off: tightening.temp_c=\(3.0'),
     (['MODEL', '--rh-pct', '-1', '1'], r'mpc_back_off.rh_pct=\[-1.0, 1.0\]: \[first, last\]'),

@@ -302,6 +302,14 @@ def test_the_window_correction_adds_the_bias_to_every_stage_and_leaves_the_bound
         g = np.asarray(nlp_fg(x, arguments['p'])[1]).ravel()
         np.testing.assert_allclose(g[3 * n:7 * n].reshape(n, 4),
                                    np.tile(defect / prediction.y_scale, (n, 1)), atol=1e-9)
+    per_stage = bias[:, None] * np.arange(1, n + 1)   # a column a stage ('window_day_night')
+    arguments = ocp.arguments(z0, forecast, recorded.y[12], recorded.u[11], night, None,
+                              per_stage)
+    x = np.concatenate([(u / ocp.u_max[:, None]).T.ravel(),
+                        (plain / prediction.y_scale[:, None]).T.ravel(), np.zeros(5 * n)])
+    g = np.asarray(nlp_fg(x, arguments['p'])[1]).ravel()
+    np.testing.assert_allclose(g[3 * n:7 * n].reshape(n, 4),
+                               (per_stage / prediction.y_scale[:, None]).T, atol=1e-9)
     bounds = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=n, output_correction=0.5))
     moved = bounds.ocp.arguments(z0, forecast, recorded.y[12], recorded.u[11], night, None,
                                  bias)
@@ -312,6 +320,36 @@ def test_the_window_correction_adds_the_bias_to_every_stage_and_leaves_the_bound
                                           'multiple shooting, not NeuralPrediction'):
         EconomicMPC(prediction, replace(NEURAL_MPC, horizon=n, shooting='single',
                                         output_correction=0.5, correction_mode='window'))
+
+
+def test_the_day_night_correction_keeps_a_bias_for_each_part_of_the_day(recorded, weather):
+    """correction_mode 'window_day_night': an error of a step predicted with night weather
+    moves only the night's bias, one predicted by day only the day's; each stage of the plan
+    takes the bias of its own part of the day by the forecast."""
+    prediction = NeuralPrediction(load_default('gru'))
+    mpc = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=SHORT, output_correction=0.5,
+                                          correction_mode='window_day_night'))
+    history = History(y=recorded.y[1:13], u=recorded.u[:12], d=recorded.d[1:13])
+    z0, u = prediction.initial_condition(history), recorded.u[11]
+    dark, light = np.array([0.0, 7e-4, 5.0, 6e-3]), np.array([200.0, 7e-4, 5.0, 6e-3])
+    _, y_dark = prediction.transition(z0, u, dark)
+    error = np.array([0.01, 8.0, -0.1, 0.4])
+    mpc._correct((z0, dark), Measurement(13, np.asarray(y_dark).ravel() + error, u), u)
+    np.testing.assert_allclose(mpc.night_bias, 0.5 * error, atol=1e-12)
+    assert not mpc.output_bias.any()
+    _, y_light = prediction.transition(z0, u, light)
+    mpc._correct((z0, light), Measurement(13, np.asarray(y_light).ravel() - error, u), u)
+    np.testing.assert_allclose(mpc.output_bias, -0.5 * error, atol=1e-12)
+    np.testing.assert_allclose(mpc.night_bias, 0.5 * error, atol=1e-12)   # untouched
+    night = np.array([True, True, False, False, True, False])
+    stages = mpc._stage_bias(night)
+    np.testing.assert_array_equal(stages[:, night], np.tile(mpc.night_bias[:, None], (1, 3)))
+    np.testing.assert_array_equal(stages[:, ~night], np.tile(mpc.output_bias[:, None], (1, 3)))
+    single = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=SHORT, output_correction=0.5,
+                                             correction_mode='window'))
+    single._correct((z0, dark), Measurement(13, np.asarray(y_dark).ravel() + error, u), u)
+    np.testing.assert_allclose(single.output_bias, 0.5 * error, atol=1e-12)   # one filter
+    assert not single.night_bias.any()
 
 
 def test_a_controllers_identity_names_the_settings_it_is_built_from():
