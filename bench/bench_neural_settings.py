@@ -95,7 +95,7 @@ def main() -> None:
             controller = make_controller(args.controller, horizon=args.horizon,
                                          mpc_config=config, checkpoint=args.checkpoint)
         s = score(run_closed_loop(controller, weather, forecast_steps=args.horizon))
-        print(f'{setting:40s} EPI {s.epi_hfl_m2:.3f} temp {s.temp_violation_pct:5.2f} % '
+        print(f'{setting:40s} EPI {s.epi_hfl_m2:.4f} temp {s.temp_violation_pct:5.2f} % '
               f'hum {s.hum_violation_pct:5.2f} % too hot {s.temp_high_violation_pct:5.2f} % '
               f'CO2 > max {s.co2_high_violation_pct:5.2f} % '
               f'heating {s.heating_kwh_m2:6.2f} kWh m-2 '

@@ -34,14 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             help=f'margin at the first and the last stage [{what}]')
     parser.add_argument('--output-correction', type=float, metavar='GAIN',
                         dest='output_correction',
-                        help='gain in [0, 1] of the offset-free correction: each step the '
-                             "soft bounds move by the model's filtered one-step error "
-                             '(0: none; MPCConfig.output_correction)')
+                        help="gain in [0, 1] of the offset-free correction by the model's "
+                             'filtered one-step error (0: none; MPCConfig.output_correction)')
     parser.add_argument('--correction-mode', metavar='|'.join(CORRECTION_MODES),
                         dest='correction_mode',
                         help="where that correction goes: 'bounds' moves the soft bounds, "
-                             "'window' adds the error to every stage's prediction "
-                             '(MPCConfig.correction_mode)')
+                             "'window' adds the error to every stage's prediction, "
+                             "'window_day_night' the error of daytime or of night steps by "
+                             "each stage's part of the day (MPCConfig.correction_mode)")
     parser.add_argument('--clear', action='store_true',
                         help="remove the checkpoint's back-off: the neural MPC then plans "
                              "with NEURAL_MPC's")

@@ -112,8 +112,9 @@ class MPCConfig:
     on CO2, temperature and RH move by -b (an output-disturbance model held constant over the
     horizon, as in DMC): a model that under-predicts humidity in the weather at hand plans
     that much further inside the RH maximum. Off in NEURAL_MPC (with the GRU of 2026-12-18 it
-    changed EPI by 0.1 % and humidity violations either way); the GRU default carries 0.5 in
-    its checkpoint's back-off with a smaller temperature margin (README, "Offset-free")."""
+    changed EPI by 0.1 % and humidity violations either way); the GRU default carries 0.25
+    in its checkpoint's back-off, with correction_mode 'window' and a smaller temperature
+    margin (README, "Offset-free")."""
     correction_mode: str = 'bounds'
     """Where output_correction's filtered error b goes. 'bounds': every stage's soft bounds
     move by -b (above). 'window': into the prediction itself, y(k+j+1) = f(window_j) + b at
@@ -123,8 +124,9 @@ class MPCConfig:
     'window_day_night': the same with two filters, one fed by the errors of daytime steps and
     one by those of night steps (by the radiation of the weather the prediction was made
     with), each stage taking the bias of its own part of the day by the forecast: a model's
-    bias by day need not be its bias at night (the GRU default's CO2: +6 ppm a step by day,
-    -2 at night, in its own `paper-week` loop; models/MODEL_CARD.md)."""
+    bias by day need not be its bias at night (the GRU default's CO2: +8 ppm a step by day,
+    -2 at night, in its own `paper-week` loop, `bench/bench_closed_loop_bias.py`); measured,
+    it gained nothing over 'window' there (models/MODEL_CARD.md)."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and 1 <= self.horizon <= 96, 'horizon',
