@@ -118,7 +118,8 @@ def test_run_gru_matches_the_in_process_simulator(ros_env, tmp_path):
                             env=ros_env, capture_output=True, text=True, timeout=500)
     assert result.returncode == 0, result.stderr + '\n'.join(
         p.read_text() for p in (out / 'logs').glob('*.log'))
-    assert 'output correction 0.5' in (out / 'logs' / 'nmpc_controller.log').read_text()
+    assert 'output correction 0.25 (window)' in (
+        out / 'logs' / 'nmpc_controller.log').read_text()
     bag = read_bag(out / 'run.mcap')
     assert bag.trajectory.meta['conflicting_messages'] == 0
     controller = make_controller('gru', horizon=6)

@@ -193,17 +193,19 @@ def test_the_gru_default_meets_both_dry_weight_response_targets_and_every_gate()
 
 
 def test_each_shipped_default_plans_with_the_back_off_it_was_measured_with():
-    # The GRU default plans with the offset-free correction at gain 0.5, which lets it keep
-    # 0.12 °C inside the temperature minimum at the first stage (NEURAL_MPC: 0.22 and no
-    # correction, for a model that carries none); the LSTM default kept more of MPC24's gain
-    # with 0.15 and without the correction (which cost its long horizons on paper-week), so
-    # its checkpoint carries that margin and nothing else (MODEL_CARD.md).
+    # The GRU default plans with the offset-free correction inside its prediction at gain
+    # 0.25, which lets it keep 0.12 °C inside the temperature minimum at the first stage
+    # (NEURAL_MPC: 0.22 and no correction, for a model that carries none); the LSTM default
+    # kept more of MPC24's gain with 0.15 and without the correction (which cost its long
+    # horizons on paper-week), so its checkpoint carries that margin and nothing else
+    # (MODEL_CARD.md).
     from dataclasses import replace
 
     from greenhouse_ros.wiring import make_controller, NEURAL_MPC, neural_mpc_config
     assert neural_mpc_config('gru') == replace(
-        NEURAL_MPC, output_correction=0.5,
+        NEURAL_MPC, output_correction=0.25, correction_mode='window',
         tightening=replace(NEURAL_MPC.tightening, temp_c=(0.12, 0.5)))
+    assert make_controller('gru', horizon=6).primary.ocp.window_correction
     assert NEURAL_MPC.tightening.temp_c == (0.22, 0.5) and NEURAL_MPC.output_correction == 0
     lstm = neural_mpc_config('lstm')
     assert lstm == replace(NEURAL_MPC,
