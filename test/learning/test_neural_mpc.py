@@ -302,6 +302,8 @@ def test_the_window_correction_adds_the_bias_to_every_stage_and_leaves_the_bound
         g = np.asarray(nlp_fg(x, arguments['p'])[1]).ravel()
         np.testing.assert_allclose(g[3 * n:7 * n].reshape(n, 4),
                                    np.tile(defect / prediction.y_scale, (n, 1)), atol=1e-9)
+    cold = np.asarray(nlp_fg(arguments['x0'], arguments['p'])[1]).ravel()   # no warm start:
+    np.testing.assert_allclose(cold[3 * n:7 * n], 0.0, atol=1e-9)   # it starts on the defects
     per_stage = bias[:, None] * np.arange(1, n + 1)   # a column a stage ('window_day_night')
     arguments = ocp.arguments(z0, forecast, recorded.y[12], recorded.u[11], night, None,
                               per_stage)
