@@ -264,7 +264,7 @@ class EconomicOCP:
         ubg = np.r_[move_high.T.ravel(), np.zeros(nz_total), soft_high.T.ravel()]
         bias = np.zeros((4, n) if self.window_correction else (0, 0))
         if self.window_correction and output_bias is not None:
-            bias = np.broadcast_to(np.asarray(output_bias, dtype=float).reshape(4, -1), (4, n))
+            bias = self._bias_columns(output_bias)
         start = (self._shifted(warm.x, self.blocks) if warm is not None
                  else self._cold_start(z0, w_prev, d_fc, bias))
         arguments = {'x0': np.clip(start, lbx, ubx),
@@ -315,8 +315,7 @@ class EconomicOCP:
         network output plus its stage's bias ((4, N), or (4,) for every stage), as the lifted
         defects of a window correction_mode define them."""
         model = cast(WindowModel, self.prediction)
-        bias = np.broadcast_to(np.asarray(bias, dtype=float).reshape(4, -1),
-                               (4, self.config.horizon))
+        bias = self._bias_columns(bias)
         n_past = 11 * (model.window - 1)
         columns = list(np.asarray(z0[:n_past], float).reshape(model.window - 1, 11))
         y = np.asarray(z0[n_past:], dtype=float)
@@ -327,3 +326,8 @@ class EconomicOCP:
             y = np.asarray(model.network(window), dtype=float).ravel() + bias[:, j]
             predicted.append(y)
         return np.array(predicted).T
+
+    def _bias_columns(self, bias: NDArray) -> NDArray[np.float64]:
+        """A window correction's bias as one column a stage, (4, N), from (4,) or (4, N)."""
+        return np.broadcast_to(np.asarray(bias, dtype=float).reshape(4, -1),
+                               (4, self.config.horizon))
