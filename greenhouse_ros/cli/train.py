@@ -136,6 +136,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          default=RolloutConfig.young_crop_weight,
                          help='factor on the terms of pairs that start from a young crop (dry '
                               'weight below --young-crop-below)')
+    rollout.add_argument('--rollout-correction-gain', type=float,
+                         default=RolloutConfig.correction_gain, metavar='GAIN',
+                         help="train on the roll-out as the neural MPC's offset-free "
+                              "correction (correction_mode 'window') corrects it with this gain: "
+                              "the filtered one-step error of the steps before a pair's start "
+                              'added to every stage (0: off)')
+    rollout.add_argument('--rollout-correction-history', type=int,
+                         default=RolloutConfig.correction_history, metavar='STEPS',
+                         help='steps of one-step errors that correction filters (default 16)')
     parser.add_argument('--young-crop-below', type=float,
                         default=RolloutConfig.young_crop_below,
                         help='dry weight [g m-2] below which the young-crop weights apply '
@@ -250,10 +259,13 @@ def main(args: argparse.Namespace) -> int:
             output_weights=tuple(args.rollout_output_weights),
             input_weights=tuple(args.rollout_input_weights),
             young_crop_weight=args.rollout_young_crop_weight,
-            young_crop_below=args.young_crop_below, seed=args.seed,
+            young_crop_below=args.young_crop_below,
+            correction_gain=args.rollout_correction_gain,
+            correction_history=args.rollout_correction_history, seed=args.seed,
             device=args.device, threads=args.threads)
         train_pairs, _ = pair_split(episodes, steps, architecture.window,
-                                    rollout_config.max_horizon, args.fold)
+                                    rollout_config.max_horizon, args.fold,
+                                    history=rollout_config.history)
         if len(train_pairs.rows) < 2:
             raise ConfigError(f'data={[str(d) for d in args.data]}: no step responses of '
                               f'{rollout_config.max_horizon} steps to train the roll-out on; '

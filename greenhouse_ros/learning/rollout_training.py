@@ -18,6 +18,10 @@ temperature:
 - horizon-sum error of the dry-weight response: the economic MPC's objective sums dry weight
   over its horizon, so small errors of one sign at every stage add up to what it pays for an
   input; over the RMS of the true sum for that input (`LossScales.dw_sum`);
+- optionally the roll-out as the neural MPC corrects it (`RolloutConfig.correction_gain`,
+  MPCConfig.correction_mode 'window'): the filtered one-step error of the steps before the
+  pair's start added to every stage's output, so that the loss is the error the controller's
+  prediction makes, and a bias the filter removes costs nothing;
 - one-step Jacobian error (`RolloutConfig.jacobian_weight`): the network's derivative of
   y(t+1) by every u and y entry of the base window against the plant's exact one
   (`learning.jacobians`: the last row's, and zero for every older row), each entry over the
@@ -93,6 +97,15 @@ class RolloutConfig:
     the Jacobian term, whose scales size every entry already."""
     young_crop_below: float = 10.0
     """Dry weight [g m-2] below which a crop counts as young."""
+    correction_gain: float = 0.0
+    """Gain of the offset-free correction the roll-out is taken with (0: off), as the neural
+    MPC's `output_correction` with correction_mode 'window': the one-step errors of the
+    `correction_history` windows before a pair's start, filtered with this gain from zero, are
+    added to every stage's output, of the base and of the branch alike. The gradient goes
+    through the filter too: the network is trained for the corrected prediction."""
+    correction_history: int = 16
+    """Steps of one-step errors the correction filters [steps of 900 s] (at gain 0.25 the
+    oldest weighs 0.75**15 = 1.3 % of the newest)."""
     level_tolerance: tuple[float, float, float, float] = (0.5, 20.0, 0.25, 0.5)
     """Roll-out error of each output that counts as 1 [g m-2, ppm, °C, %], at every stage.
     Temperature and humidity: half the neural MPC's back-off, so an error that would use it up
@@ -123,6 +136,10 @@ class RolloutConfig:
                 'input_weights', self.input_weights, 'three values > 0')
         require(self.young_crop_weight > 0, 'young_crop_weight', self.young_crop_weight, '> 0')
         require(self.young_crop_below > 0, 'young_crop_below', self.young_crop_below, '> 0')
+        require(0 <= self.correction_gain <= 1, 'correction_gain', self.correction_gain,
+                'in [0, 1]')
+        require(self.correction_history >= 1, 'correction_history', self.correction_history,
+                '>= 1')
         require(len(self.level_tolerance) == 4 and all(v > 0 for v in self.level_tolerance),
                 'level_tolerance', self.level_tolerance, 'four values > 0')
         require(0 <= self.validation_fraction < 0.5, 'validation_fraction',
@@ -131,6 +148,11 @@ class RolloutConfig:
     @property
     def max_horizon(self) -> int:
         return max(self.horizons)
+
+    @property
+    def history(self) -> int:
+        """Steps before a pair's window that its loss needs (the correction's)."""
+        return self.correction_history if self.correction_gain else 0
 
 
 @dataclass
@@ -152,10 +174,12 @@ class PairIndex:
 
 
 def pair_split(episodes: list[Episode], steps: list[StepResponses | None], window: int,
-               horizon: int, fold: int, folds: int = 10) -> tuple[PairIndex, PairIndex]:
+               horizon: int, fold: int, folds: int = 10, *, history: int = 0
+               ) -> tuple[PairIndex, PairIndex]:
     """Training and test pairs of fold `fold` (contiguous blocks of the concatenated rows, as
     `train.fold_split`): a training pair's rows, window and branch, never touch the test
-    block; a test pair lies inside it."""
+    block; a test pair lies inside it. history: rows before the window a pair needs too
+    (RolloutConfig.history), inside its episode."""
     require(0 <= fold < folds, 'fold', fold, f'in [0, {folds})')
     require(len(steps) == len(episodes), 'steps', len(steps), f'{len(episodes)} entries')
     offsets = episode_offsets(episodes)
@@ -165,9 +189,9 @@ def pair_split(episodes: list[Episode], steps: list[StepResponses | None], windo
     for e, branches in enumerate(steps):
         if branches is None or branches.horizon < horizon:
             continue
-        start = offsets[e] + branches.start - (window - 1)
+        start = offsets[e] + branches.start - (window - 1) - history
         end = offsets[e] + branches.start + horizon
-        usable = branches.start - (window - 1) >= 0
+        usable = branches.start - (window - 1) - history >= 0
         inside = usable & (start >= first_test) & (end < last_test)
         touches = (end >= first_test) & (start < last_test)
         rows = np.arange(len(branches))
@@ -184,16 +208,19 @@ class PairTensors:
     branch_u0 (n, 3): the branch's input at t0; base_rows / branch_rows (n, H, 11): rows
     t0+1..t0+H of each (u, y, d; y is the truth); inputs (n,): the stepped input;
     jacobian (n, 4, 7) with `jacobians`, else None: the plant's scaled dy(t0+1)/d[u, y](t0)
-    (`learning.jacobians`); dry_weight (n,): the window's last dry weight [g m-2].
+    (`learning.jacobians`); dry_weight (n,): the window's last dry weight [g m-2];
+    past (n, history + L, 11) with `history`, else None: the rows t0-L+1-history..t0 (the
+    windows before the base window, and the y each of them was followed by).
     """
 
     def __init__(self, predictor: Predictor, episodes: list[Episode],
                  steps: list[StepResponses | None], index: PairIndex, horizon: int,
-                 *, jacobians: bool = False):
+                 *, jacobians: bool = False, history: int = 0):
         window = predictor.architecture.window
         scale = predictor.feature_scaler
         n = len(index.rows)
         base = np.empty((n, window + horizon, 11))
+        past = np.empty((n, history + window, 11)) if history else None
         branch_rows = np.empty((n, horizon, 11))
         branch_u0 = np.empty((n, 3))
         inputs = np.empty(n, dtype=np.int64)
@@ -204,7 +231,12 @@ class PairTensors:
             branches = steps[e]
             assert branches is not None
             t0 = int(branches.start[b])
+            require(t0 - window + 1 - history >= 0, 'pairs', f'episode {e} branch {b}',
+                    f'a start with {window - 1 + history} rows before it (pair_split with '
+                    f'history={history})')
             base[i] = features[e][t0 - window + 1:t0 + horizon + 1]
+            if past is not None:
+                past[i] = features[e][t0 - window + 1 - history:t0 + 1]
             rows = base[i, window:].copy()
             rows[:, U_COLUMNS] = np.vstack([branches.u[b, 1:horizon], rows[-1:, U_COLUMNS]])
             rows[:, Y_COLUMNS] = branches.y[b, 1:horizon + 1]
@@ -220,6 +252,8 @@ class PairTensors:
         self.branch_u0 = tensor(u_scale)
         self.inputs = torch.as_tensor(inputs)
         self.dry_weight = tensor(base[:, window - 1, DRY_WEIGHT_COLUMN])
+        self.past = tensor(scale.transform(past.reshape(-1, 11)).reshape(past.shape)) \
+            if past is not None else None
         self.jacobian: torch.Tensor | None = None
         if jacobians:
             self.jacobian = tensor(plant_labels(base[:, window - 1], scale,
@@ -230,18 +264,36 @@ class PairTensors:
 
 
 def rollout(model: RecurrentPredictor, window: torch.Tensor, rows: torch.Tensor,
-            horizon: int) -> torch.Tensor:
+            horizon: int, bias: torch.Tensor | None = None) -> torch.Tensor:
     """Scaled y(t+1..t+H) (B, H, 4) rolled out from `window` (B, L, 11): stage j's window ends
     at t+j with the data's u and d of that row (`rows[:, j-1]`) and the predicted y, as the
-    MPC builds it (learning.neural_prediction)."""
+    MPC builds it (learning.neural_prediction). bias (B, 4), scaled: added to every stage's
+    output before it enters the next window (the MPC's correction_mode 'window')."""
     predictions = []
     for j in range(horizon):
         y_next = model(window)
+        if bias is not None:
+            y_next = y_next + bias
         predictions.append(y_next)
         if j < horizon - 1:
             column = torch.cat([rows[:, j, U_COLUMNS], y_next, rows[:, j, D_COLUMNS]], dim=1)
             window = torch.cat([window[:, 1:], column[:, None]], dim=1)
     return torch.stack(predictions, dim=1)
+
+
+def correction_bias(model: RecurrentPredictor, past: torch.Tensor, window: int,
+                    gain: float) -> torch.Tensor:
+    """Scaled (B, 4): the neural MPC's filtered one-step error (EconomicMPC._correct) at the
+    end of `past` (B, M + L, 11): each of the M windows of L rows is followed by the y it
+    predicts, the errors filtered oldest first from zero, b <- (1 - gain) b + gain e."""
+    batch, rows, _ = past.shape
+    history = rows - window
+    windows = past.unfold(1, window, 1)[:, :history]   # (B, M, 11, L)
+    windows = windows.permute(0, 1, 3, 2).reshape(batch * history, window, 11)
+    error = past[:, window:, Y_COLUMNS] - model(windows).reshape(batch, history, 4)
+    weights = gain * (1 - gain) ** torch.arange(history - 1, -1, -1, dtype=past.dtype,
+                                                device=past.device)
+    return torch.einsum('m,bmo->bo', weights, error)
 
 
 @dataclass(frozen=True)
@@ -336,8 +388,16 @@ def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tenso
     branch_window = window.clone()
     branch_window[:, -1, U_COLUMNS] = data.branch_u0[batch].to(device)
     base_rows, branch_rows = data.base_rows[batch].to(device), data.branch_rows[batch].to(device)
+    bias = None
+    if config.correction_gain:
+        if data.past is None or data.past.shape[1] != config.history + window.shape[1]:
+            raise ValueError('correction_gain > 0 needs PairTensors(..., history='
+                             f'{config.history})')
+        bias = correction_bias(model, data.past[batch].to(device), window.shape[1],
+                               config.correction_gain)
+        bias = torch.cat([bias, bias])   # the base's and the branch's: the same past
     both = rollout(model, torch.cat([window, branch_window]),
-                   torch.cat([base_rows, branch_rows]), horizon)
+                   torch.cat([base_rows, branch_rows]), horizon, bias)
     base, branch = both[:len(batch)], both[len(batch):]
     weight = torch.tensor(config.output_weights, dtype=torch.float32, device=device)
     level_scale = torch.as_tensor(scales.level, dtype=torch.float32, device=device)
@@ -392,9 +452,10 @@ def train_rollout(predictor: Predictor, episodes: list[Episode],
     val_rows = PairIndex(index.rows[np.sort(order[:n_val])])
     horizon = config.max_horizon
     labels = config.jacobian_weight > 0
-    data = PairTensors(predictor, episodes, steps, train_rows, horizon, jacobians=labels)
-    val = (PairTensors(predictor, episodes, steps, val_rows, horizon, jacobians=labels)
-           if n_val else None)
+    data = PairTensors(predictor, episodes, steps, train_rows, horizon, jacobians=labels,
+                       history=config.history)
+    val = (PairTensors(predictor, episodes, steps, val_rows, horizon, jacobians=labels,
+                       history=config.history) if n_val else None)
     scales = loss_scales(data, horizon, predictor, config)
     model = RecurrentPredictor(predictor.architecture)
     model.load_state_dict(predictor.model.state_dict())

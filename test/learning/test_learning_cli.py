@@ -89,8 +89,11 @@ def test_rollout_training_from_step_responses_and_the_response_report(tiny_datas
     fourth = tmp_path / 'after'
     run('train', '--data', str(tiny_dataset), '--init', str(third), '--fold', '0',
         '--rollout-horizons', '8', '--pairs-per-epoch', '20', '--out', str(fourth),
-        '--rollout-young-crop-weight', '3', '--no-response-report')
+        '--rollout-young-crop-weight', '3', '--rollout-correction-gain', '0.25',
+        '--rollout-correction-history', '4', '--no-response-report')
     meta = json.loads(fourth.with_suffix('.json').read_text())
+    assert meta['rollout']['config']['correction_gain'] == 0.25
+    assert meta['rollout']['config']['correction_history'] == 4
     assert meta['jacobian_phase']['config']['steps'] == 20 and 'rollout' in meta
     assert meta['rollout']['config']['young_crop_weight'] == 3.0
     assert meta['rollout']['config']['young_crop_below'] == 10.0

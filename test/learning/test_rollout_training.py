@@ -11,9 +11,10 @@ from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import (Episode, plan_scenarios, run_episode,
                                              step_responses, StepResponseConfig, StepResponses)
 from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
-from greenhouse_ros.learning.rollout_training import (loss_scales, pair_losses, pair_split,
-                                                      PairIndex, PairTensors, rollout,
-                                                      RolloutConfig, train_rollout)
+from greenhouse_ros.learning.rollout_training import (correction_bias, loss_scales,
+                                                      pair_losses, pair_split, PairIndex,
+                                                      PairTensors, rollout, RolloutConfig,
+                                                      train_rollout)
 from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.plant.plant import ACTUATOR_MAX
 
@@ -130,6 +131,67 @@ def test_the_loss_is_the_three_terms_computed_by_hand(episode):
     assert got == pytest.approx(expected, rel=1e-4)
 
 
+def test_the_corrected_rollout_loss_is_the_mpcs_filtered_correction_computed_by_hand(episode):
+    """RolloutConfig.correction_gain: the one-step errors of the windows before the pair's
+    start filtered from zero as EconomicMPC._correct does, added to every stage of the base's
+    and the branch's roll-out alike."""
+    predictor = tiny_predictor(episode, seed=3)
+    history, gain, horizon = 5, 0.3, 4
+    branches = step_responses(episode, StepResponseConfig(count=12, horizon=horizon,
+                                                          first_row=2 + history), seed=2)
+    index = PairIndex(np.array([(0, b) for b in range(len(branches))]))
+    data = PairTensors(predictor, [episode], [branches], index, horizon, history=history)
+    config = RolloutConfig(horizons=(horizon,), response_weight=0.0, correction_gain=gain,
+                           correction_history=history, level_tolerance=(0.1, 10.0, 0.3, 1.0))
+    assert config.history == history and replace(config, correction_gain=0.0).history == 0
+    scales = loss_scales(data, horizon, predictor, config)
+    with torch.no_grad():
+        got = float(pair_losses(predictor.model, data, torch.arange(len(data)), horizon,
+                                scales, config, torch.device('cpu')))
+        plain = float(pair_losses(predictor.model, data, torch.arange(len(data)), horizon,
+                                  scales, replace(config, correction_gain=0.0),
+                                  torch.device('cpu')))
+    features = episode.features()
+    span = predictor.target_scaler.high - predictor.target_scaler.low
+    tolerance = np.array([0.1, 10.0, 0.3, 1.0]) / span
+    total = []
+    for b in range(len(branches)):
+        t0 = int(branches.start[b])
+        bias = np.zeros(4)   # physical units, as the controller filters it
+        for t in range(t0 - history + 1, t0 + 1):   # the measurements y(t), oldest first
+            predicted = predictor.predict(features[t - 3:t][None])[0]
+            bias = (1 - gain) * bias + gain * (episode.y[t] - predicted)
+        with torch.no_grad():
+            filtered = correction_bias(predictor.model, data.past[b:b + 1], 3, gain)[0]
+        np.testing.assert_allclose(filtered.double().numpy(), bias / span, rtol=1e-4,
+                                   atol=1e-6)
+        level = 0.0
+        for u, truth in ((episode.u[t0:t0 + horizon], episode.y[t0 + 1:t0 + horizon + 1]),
+                         (branches.u[b], branches.y[b, 1:])):
+            columns = features[t0 - 2:t0 + 1].copy()
+            columns[-1, :3] = u[0]
+            predicted = []
+            for j in range(horizon):
+                y_next = predictor.predict(columns[None])[0] + bias
+                predicted.append(y_next)
+                column = features[t0 + j + 1].copy()
+                column[3:7] = y_next
+                if j + 1 < horizon:
+                    column[:3] = u[j + 1]
+                columns = np.vstack([columns[1:], column])
+            level = level + ((np.array(predicted) - truth) / span / tolerance) ** 2 / 2
+        total.append(level)
+    assert got == pytest.approx(float(np.mean(total)), rel=1e-4)
+    assert abs(got - plain) > 1e-3 * plain   # the correction changed the loss
+    with pytest.raises(ValueError, match='history=5'):
+        pair_losses(predictor.model, PairTensors(predictor, [episode], [branches], index,
+                                                 horizon), torch.arange(2), horizon, scales,
+                    config, torch.device('cpu'))
+    with pytest.raises(ConfigError, match='pairs'):   # too little history before a start
+        PairTensors(predictor, [episode], [branches], index, horizon,
+                    history=int(branches.start.min()))
+
+
 def test_the_young_crop_weight_multiplies_the_terms_of_young_pairs_alone(episode):
     predictor = tiny_predictor(episode, seed=1)
     branches = step_responses(episode, StepResponseConfig(count=12, horizon=4, first_row=3),
@@ -182,6 +244,20 @@ def test_training_pairs_never_touch_the_held_out_fold(episode):
             t0 = offsets[e] + branches.start[b]
             assert first <= t0 - 3 and t0 + 6 < last
         assert len(train.rows) + len(test.rows) <= 2 * len(branches)
+        # With history rows before each window (the roll-out's correction): inside the
+        # episode and, for a training pair, clear of the test block as well; the earliest
+        # start has one row too few.
+        history = int(branches.start.min()) - 2
+        train, test = pair_split(episodes, steps, 4, 6, fold, history=history)
+        for e, b in train.rows:
+            assert branches.start[b] - 3 - history >= 0
+            t0 = offsets[e] + branches.start[b]
+            assert t0 + 6 < first or t0 - 3 - history >= last
+        for e, b in test.rows:
+            t0 = offsets[e] + branches.start[b]
+            assert first <= t0 - 3 - history and t0 + 6 < last
+        earliest = int(np.argmin(branches.start))
+        assert [e for e, b in train.rows if b == earliest] == []
     with pytest.raises(ConfigError, match='steps'):
         pair_split(episodes, steps[:2], 4, 6, 0)
 
@@ -219,6 +295,10 @@ def test_rollout_config_names_the_bad_field():
         RolloutConfig(response_weight=-1.0)
     with pytest.raises(ConfigError, match=r'input_weights=\(1.0, 0.0, 1.0\)'):
         RolloutConfig(input_weights=(1.0, 0.0, 1.0))
+    with pytest.raises(ConfigError, match='correction_gain=1.5'):
+        RolloutConfig(correction_gain=1.5)
+    with pytest.raises(ConfigError, match='correction_history=0'):
+        RolloutConfig(correction_history=0)
     with pytest.raises(ConfigError, match='size'):
         StepResponseConfig(size=(0.5, 0.1))
 
