@@ -145,6 +145,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     rollout.add_argument('--rollout-correction-history', type=int,
                          default=RolloutConfig.correction_history, metavar='STEPS',
                          help='steps of one-step errors that correction filters (default 16)')
+    rollout.add_argument('--rollout-correction-anchor-weight', type=float,
+                         default=RolloutConfig.correction_anchor_weight, metavar='W',
+                         help="with --rollout-correction-gain: weight of the network's plain "
+                              'one-step error over those steps, which the correction would '
+                              'leave free to drift by a constant (0: off)')
     parser.add_argument('--young-crop-below', type=float,
                         default=RolloutConfig.young_crop_below,
                         help='dry weight [g m-2] below which the young-crop weights apply '
@@ -261,7 +266,8 @@ def main(args: argparse.Namespace) -> int:
             young_crop_weight=args.rollout_young_crop_weight,
             young_crop_below=args.young_crop_below,
             correction_gain=args.rollout_correction_gain,
-            correction_history=args.rollout_correction_history, seed=args.seed,
+            correction_history=args.rollout_correction_history,
+            correction_anchor_weight=args.rollout_correction_anchor_weight, seed=args.seed,
             device=args.device, threads=args.threads)
         train_pairs, _ = pair_split(episodes, steps, architecture.window,
                                     rollout_config.max_horizon, args.fold,

@@ -106,6 +106,12 @@ class RolloutConfig:
     correction_history: int = 16
     """Steps of one-step errors the correction filters [steps of 900 s] (at gain 0.25 the
     oldest weighs 0.75**15 = 1.3 % of the newest)."""
+    correction_anchor_weight: float = 0.0
+    """With correction_gain: weight of the plain one-step error of those history windows (in
+    `level_tolerance` units, times the output and young-crop weights, as the roll-out error).
+    The filter removes a constant offset of the network's output from the corrected roll-out,
+    so without this term the offset costs nothing and the plain prediction drifts (one step
+    ahead temperature 0.08 -> 0.28 °C at gain 0.25, MODEL_CARD.md)."""
     level_tolerance: tuple[float, float, float, float] = (0.5, 20.0, 0.25, 0.5)
     """Roll-out error of each output that counts as 1 [g m-2, ppm, °C, %], at every stage.
     Temperature and humidity: half the neural MPC's back-off, so an error that would use it up
@@ -140,6 +146,11 @@ class RolloutConfig:
                 'in [0, 1]')
         require(self.correction_history >= 1, 'correction_history', self.correction_history,
                 '>= 1')
+        require(self.correction_anchor_weight >= 0, 'correction_anchor_weight',
+                self.correction_anchor_weight, '>= 0')
+        require(not self.correction_anchor_weight or self.correction_gain > 0,
+                'correction_anchor_weight', self.correction_anchor_weight,
+                '0 without correction_gain')
         require(len(self.level_tolerance) == 4 and all(v > 0 for v in self.level_tolerance),
                 'level_tolerance', self.level_tolerance, 'four values > 0')
         require(0 <= self.validation_fraction < 0.5, 'validation_fraction',
@@ -281,19 +292,23 @@ def rollout(model: RecurrentPredictor, window: torch.Tensor, rows: torch.Tensor,
     return torch.stack(predictions, dim=1)
 
 
-def correction_bias(model: RecurrentPredictor, past: torch.Tensor, window: int,
-                    gain: float) -> torch.Tensor:
-    """Scaled (B, 4): the neural MPC's filtered one-step error (EconomicMPC._correct) at the
-    end of `past` (B, M + L, 11): each of the M windows of L rows is followed by the y it
-    predicts, the errors filtered oldest first from zero, b <- (1 - gain) b + gain e."""
+def one_step_errors(model: RecurrentPredictor, past: torch.Tensor, window: int) -> torch.Tensor:
+    """Scaled (B, M, 4): measured minus predicted y after each of the M windows of L rows in
+    `past` (B, M + L, 11), oldest first (each window is followed by the y it predicts)."""
     batch, rows, _ = past.shape
     history = rows - window
     windows = past.unfold(1, window, 1)[:, :history]   # (B, M, 11, L)
     windows = windows.permute(0, 1, 3, 2).reshape(batch * history, window, 11)
-    error = past[:, window:, Y_COLUMNS] - model(windows).reshape(batch, history, 4)
-    weights = gain * (1 - gain) ** torch.arange(history - 1, -1, -1, dtype=past.dtype,
-                                                device=past.device)
-    return torch.einsum('m,bmo->bo', weights, error)
+    return past[:, window:, Y_COLUMNS] - model(windows).reshape(batch, history, 4)
+
+
+def correction_bias(errors: torch.Tensor, gain: float) -> torch.Tensor:
+    """Scaled (B, 4): the neural MPC's filtered one-step error (EconomicMPC._correct) after
+    the errors (B, M, 4), filtered oldest first from zero, b <- (1 - gain) b + gain e."""
+    history = errors.shape[1]
+    weights = gain * (1 - gain) ** torch.arange(history - 1, -1, -1, dtype=errors.dtype,
+                                                device=errors.device)
+    return torch.einsum('m,bmo->bo', weights, errors)
 
 
 @dataclass(frozen=True)
@@ -388,13 +403,13 @@ def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tenso
     branch_window = window.clone()
     branch_window[:, -1, U_COLUMNS] = data.branch_u0[batch].to(device)
     base_rows, branch_rows = data.base_rows[batch].to(device), data.branch_rows[batch].to(device)
-    bias = None
+    bias, errors = None, None
     if config.correction_gain:
         if data.past is None or data.past.shape[1] != config.history + window.shape[1]:
             raise ValueError('correction_gain > 0 needs PairTensors(..., history='
                              f'{config.history})')
-        bias = correction_bias(model, data.past[batch].to(device), window.shape[1],
-                               config.correction_gain)
+        errors = one_step_errors(model, data.past[batch].to(device), window.shape[1])
+        bias = correction_bias(errors, config.correction_gain)
         bias = torch.cat([bias, bias])   # the base's and the branch's: the same past
     both = rollout(model, torch.cat([window, branch_window]),
                    torch.cat([base_rows, branch_rows]), horizon, bias)
@@ -415,6 +430,9 @@ def pair_losses(model: RecurrentPredictor, data: PairTensors, batch: torch.Tenso
     by_input = torch.as_tensor(config.input_weights, dtype=torch.float32, device=device)[stepped]
     total = torch.mean((level + config.response_weight * by_input[:, None, None] * response)
                        * weight * young[:, None, None])
+    if config.correction_anchor_weight and errors is not None:
+        total = total + config.correction_anchor_weight * torch.mean(
+            (errors / level_scale) ** 2 * weight * young[:, None, None])
     if config.dw_sum_weight:
         dw_scale = torch.as_tensor(scales.dw_sum[:, horizon - 1], dtype=torch.float32,
                                    device=device)[stepped]

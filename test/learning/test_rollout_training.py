@@ -12,9 +12,9 @@ from greenhouse_ros.learning.dataset import (Episode, plan_scenarios, run_episod
                                              step_responses, StepResponseConfig, StepResponses)
 from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
 from greenhouse_ros.learning.rollout_training import (correction_bias, loss_scales,
-                                                      pair_losses, pair_split, PairIndex,
-                                                      PairTensors, rollout, RolloutConfig,
-                                                      train_rollout)
+                                                      one_step_errors, pair_losses, pair_split,
+                                                      PairIndex, PairTensors, rollout,
+                                                      RolloutConfig, train_rollout)
 from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.plant.plant import ACTUATOR_MAX
 
@@ -134,7 +134,7 @@ def test_the_loss_is_the_three_terms_computed_by_hand(episode):
 def test_the_corrected_rollout_loss_is_the_mpcs_filtered_correction_computed_by_hand(episode):
     """RolloutConfig.correction_gain: the one-step errors of the windows before the pair's
     start filtered from zero as EconomicMPC._correct does, added to every stage of the base's
-    and the branch's roll-out alike."""
+    and the branch's roll-out alike; the anchor adds those plain errors themselves."""
     predictor = tiny_predictor(episode, seed=3)
     history, gain, horizon = 5, 0.3, 4
     branches = step_responses(episode, StepResponseConfig(count=12, horizon=horizon,
@@ -154,15 +154,17 @@ def test_the_corrected_rollout_loss_is_the_mpcs_filtered_correction_computed_by_
     features = episode.features()
     span = predictor.target_scaler.high - predictor.target_scaler.low
     tolerance = np.array([0.1, 10.0, 0.3, 1.0]) / span
-    total = []
+    total, anchor = [], []
     for b in range(len(branches)):
         t0 = int(branches.start[b])
         bias = np.zeros(4)   # physical units, as the controller filters it
         for t in range(t0 - history + 1, t0 + 1):   # the measurements y(t), oldest first
             predicted = predictor.predict(features[t - 3:t][None])[0]
             bias = (1 - gain) * bias + gain * (episode.y[t] - predicted)
+            anchor.append(((episode.y[t] - predicted) / span / tolerance) ** 2)
         with torch.no_grad():
-            filtered = correction_bias(predictor.model, data.past[b:b + 1], 3, gain)[0]
+            filtered = correction_bias(one_step_errors(predictor.model, data.past[b:b + 1], 3),
+                                       gain)[0]
         np.testing.assert_allclose(filtered.double().numpy(), bias / span, rtol=1e-4,
                                    atol=1e-6)
         level = 0.0
@@ -183,6 +185,11 @@ def test_the_corrected_rollout_loss_is_the_mpcs_filtered_correction_computed_by_
         total.append(level)
     assert got == pytest.approx(float(np.mean(total)), rel=1e-4)
     assert abs(got - plain) > 1e-3 * plain   # the correction changed the loss
+    with torch.no_grad():
+        anchored = float(pair_losses(predictor.model, data, torch.arange(len(data)), horizon,
+                                     scales, replace(config, correction_anchor_weight=0.6),
+                                     torch.device('cpu')))
+    assert anchored - got == pytest.approx(0.6 * float(np.mean(anchor)), rel=1e-3)
     with pytest.raises(ValueError, match='history=5'):
         pair_losses(predictor.model, PairTensors(predictor, [episode], [branches], index,
                                                  horizon), torch.arange(2), horizon, scales,
@@ -299,6 +306,9 @@ def test_rollout_config_names_the_bad_field():
         RolloutConfig(correction_gain=1.5)
     with pytest.raises(ConfigError, match='correction_history=0'):
         RolloutConfig(correction_history=0)
+    with pytest.raises(ConfigError,
+                       match='correction_anchor_weight=1.0: 0 without correction_gain'):
+        RolloutConfig(correction_anchor_weight=1.0)
     with pytest.raises(ConfigError, match='size'):
         StepResponseConfig(size=(0.5, 0.1))
 
