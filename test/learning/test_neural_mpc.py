@@ -471,3 +471,37 @@ def test_fatrop_refuses_a_network_model():
     """A network's window spans the horizon's stages, so no stage-wise order exists."""
     with pytest.raises(ConfigError, match="model 'gru'.*window spans 4 stages"):
         EconomicMPC(NeuralPrediction(load_default('gru')), MPCConfig(horizon=4, solver='fatrop'))
+
+
+def test_the_roll_out_trainings_correction_is_the_controllers_own(weather):
+    """`train --rollout-correction-gain` trains on the bias the controller will add: the
+    filter of learning.rollout_training over a recorded stretch equals EconomicMPC's
+    output_bias after _correct has seen the same measurements, from zero, step by step."""
+    import copy
+
+    import torch
+
+    from greenhouse_ros.learning.rollout_training import correction_bias, one_step_errors
+    predictor = load_default('gru')
+    prediction = NeuralPrediction(predictor)
+    window, steps, gain = predictor.architecture.window, 5, 0.25
+    run = run_closed_loop(make_controller('mpc', horizon=SHORT), weather,
+                          steps=window + steps + 1, forecast_steps=SHORT)
+    mpc = EconomicMPC(prediction, replace(NEURAL_MPC, horizon=SHORT, output_correction=gain,
+                                          correction_mode='window'))
+    first = window + 1   # the first measurement whose window (rows t-L..t-1) has a u before it
+    for t in range(first, first + steps):
+        history = History(y=run.y[t - window:t], u=run.u[t - window - 1:t - 1],
+                          d=run.d[t - window:t])
+        z = prediction.initial_condition(history)
+        mpc._correct((z, run.d[t - 1]), Measurement(t, run.y[t], run.u[t - 1]), run.u[t - 1])
+    # rollout_training's past: the M windows before the last measurement, and the y after each
+    features = np.hstack([run.u, run.y, run.d])[first - window:first + steps]
+    past = torch.as_tensor(predictor.feature_scaler.transform(features)[None],
+                           dtype=torch.float64)
+    model = copy.deepcopy(predictor.model).double()   # float64, as the controller's CasADi
+    with torch.no_grad():
+        bias = correction_bias(one_step_errors(model, past, window), gain)[0]
+    span = predictor.target_scaler.high - predictor.target_scaler.low
+    assert np.all(mpc.output_bias != 0)   # the network does err there, on every output
+    np.testing.assert_allclose(bias.numpy() * span, mpc.output_bias, rtol=1e-6, atol=1e-12)
