@@ -325,3 +325,34 @@ def test_codec_bench_times_both_paths_of_every_message_it_checked_equal():
     for row in rows:
         slow, fast, ratio = (float(v) for v in row[2:])
         assert slow > 0 and fast > 0 and abs(slow / fast - ratio) < 0.06 + 0.05 * ratio, row
+
+
+def test_recipe_seeds_bench_averages_each_recipe_and_pairs_the_later_ones_by_seed():
+    seeds = _bench_module('bench_recipe_seeds')
+    Loop = seeds.Loop
+    loops = {('a1', 'x'): Loop(1.0, 5.0, 0.0), ('a2', 'x'): Loop(2.0, 5.0, 0.0),
+             ('a1', 'y'): Loop(3.0, 5.0, 0.0), ('a2', 'y'): Loop(4.0, 5.0, 0.0),
+             ('b1', 'x'): Loop(1.5, 6.0, 2.0), ('b2', 'x'): Loop(1.0, 6.0, 0.0),
+             ('b1', 'y'): Loop(3.00001, 6.0, 0.0), ('b2', 'y'): Loop(3.0, 6.0, 0.0)}
+    text = seeds.summary({'a': ['a1', 'a2'], 'b': ['b1', 'b2']}, loops, ('x', 'y'))
+    assert '| b | b1 | 1.5000 (6.00 kWh m-2, 2.0 % fallbacks) | 3.0000 (6.00 kWh m-2) |' in text
+    assert '| **a: mean of 2** | | **1.5000** | **3.5000** |' in text
+    assert '| **b: mean of 2** | | **1.2500** | **3.0000** |' in text
+    # x: b1 - a1 = +0.5 (won), b2 - a2 = -1.0; y: +1e-5 (a tie) and -1.0
+    assert '| b | -0.2500 (1 won, 0 tied of 2) | -0.5000 (0 won, 1 tied of 2) |' in text
+
+
+def test_recipe_seeds_bench_runs_each_checkpoint_on_each_scenario():
+    models = Path(__file__).resolve().parents[1] / 'greenhouse_ros' / 'models'
+    result = subprocess.run(
+        [sys.executable, str(BENCH / 'bench_recipe_seeds.py'), '--horizon', '4', '--days',
+         '0.05', '--scenarios', 'paper-week', '--jobs', '2',
+         '--recipe', 'old', str(models / 'gru_dw_relative'),
+         '--recipe', 'new', str(models / DEFAULTS['gru'])],
+        capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert '[2/2]' in result.stderr
+    rows = {line.split('|')[1].strip(): line for line in result.stdout.splitlines()
+            if line.startswith('| ')}
+    assert 'gru_dw_relative' in rows['old'] and '**old: mean of 1**' in rows
+    assert rows['new'].endswith(' tied of 1) |')   # the paired row
