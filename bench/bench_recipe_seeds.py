@@ -40,11 +40,11 @@ def closed_loop(controller: str, horizon: int, checkpoint: str, scenario: str,
     from greenhouse_ros.closed_loop import run_closed_loop
     from greenhouse_ros.scenarios import load_scenario
     from greenhouse_ros.scores import score
-    from greenhouse_ros.wiring import make_controller, neural_mpc_config
+    from greenhouse_ros.wiring import make_controller
     spec = load_scenario(scenario)
     weather = (replace(spec, days=days) if days is not None else spec).make_weather()
-    mpc = make_controller(controller, horizon=horizon, checkpoint=checkpoint,
-                          mpc_config=neural_mpc_config(controller, checkpoint))
+    # make_controller's default config is neural_mpc_config's: the checkpoint's own back-off
+    mpc = make_controller(controller, horizon=horizon, checkpoint=checkpoint)
     s = score(run_closed_loop(mpc, weather, forecast_steps=horizon))
     return Loop(s.epi_hfl_m2, s.heating_kwh_m2, s.fallback_pct)
 
