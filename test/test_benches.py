@@ -347,12 +347,12 @@ def test_recipe_seeds_bench_runs_each_checkpoint_on_each_scenario():
     result = subprocess.run(
         [sys.executable, str(BENCH / 'bench_recipe_seeds.py'), '--horizon', '4', '--days',
          '0.05', '--scenarios', 'paper-week', '--jobs', '2',
-         '--recipe', 'old', str(models / 'gru_dw_relative'),
+         '--recipe', 'old', str(models / 'gru_corrected_rollout'),
          '--recipe', 'new', str(models / DEFAULTS['gru'])],
         capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     assert '[2/2]' in result.stderr
     rows = {line.split('|')[1].strip(): line for line in result.stdout.splitlines()
             if line.startswith('| ')}
-    assert 'gru_dw_relative' in rows['old'] and '**old: mean of 1**' in rows
+    assert 'gru_corrected_rollout' in rows['old'] and '**old: mean of 1**' in rows
     assert rows['new'].endswith(' tied of 1) |')   # the paired row

@@ -70,11 +70,10 @@ ROLLOUT_ONLY = MODELS / 'gru_rollout'
 """The GRU default before the derivative training (roll-outs alone), shipped for comparison."""
 INPUT_WEIGHTED = 'gru_input_weighted'
 """The GRU default of 2026-12-18 to 2026-12-21, shipped for comparison: the recipe of the
-defaults since (`gru_dw_relative`, `gru_corrected_rollout`) without the relative dry-weight
-head."""
-UNCORRECTED = 'gru_dw_relative'
-"""The GRU default of 2026-12-21 to 2026-12-24, shipped for comparison: the recipe of the
-default since with its roll-out epochs uncorrected."""
+default since (`gru_dw_relative`) without the relative dry-weight head."""
+CORRECTED = 'gru_corrected_rollout'
+"""The GRU default of 2026-12-24 for a day, shipped for comparison: the default's recipe with
+its roll-out epochs on the prediction as the offset-free correction corrects it."""
 
 
 def _dry_weight_derivative(path, episode):
@@ -165,32 +164,37 @@ def test_weighting_ventilations_pairs_brings_its_value_by_day_closer():
 
 
 def test_the_gru_default_meets_both_dry_weight_response_targets_and_every_gate():
-    """The GRU default since 2026-12-24, `gru_corrected_rollout` (`gru_input_weighted`'s
-    recipe with dry weight's change proportional to the crop, `train --dry-weight-relative`,
-    seed 1, and the roll-out epochs taken on the prediction as the offset-free correction
-    corrects it, `--rollout-correction-gain 0.25 --rollout-correction-anchor-weight 50`;
-    models/MODEL_CARD.md): dry weight's answer to CO2 by day and to heating at night within
-    the issue's 30 % of van Henten's after 3 h and after 6 h, where `gru_input_weighted`
-    misses heating at night and `gru_dw_relative`, the same recipe uncorrected, CO2 by day
-    after 6 h; every gate of a default passed. Its price: one step ahead its dry-weight error
-    on an unseen record is more than twice `gru_input_weighted`'s (the head multiplies the
+    """The GRU default since 2026-12-21 (again since 2026-12-24), `gru_dw_relative`
+    (`gru_input_weighted`'s recipe with dry weight's change proportional to the crop, `train
+    --dry-weight-relative`, seed 1; models/MODEL_CARD.md): dry weight's answer to CO2 by day
+    and to heating at night both within the issue's 30 % of van Henten's after 3 h, where
+    `gru_input_weighted` misses heating at night, a young crop's CO2 step by day valued
+    closer, and every gate of a default passed. What it gave up against
+    `gru_corrected_rollout` (the same recipe with the corrected roll-out, the default of
+    2026-12-24 for a day, better closed loops on seed 1 only): CO2 by day after 6 h, within
+    30 % there and not here. Its price against `gru_input_weighted`: one step ahead its
+    dry-weight error on an unseen record is more than twice as large (the head multiplies the
     network's error by the crop)."""
     from greenhouse_ros.learning.acceptance import all_passed, gates_markdown, one_step_gates
     name = DEFAULTS['gru']
-    assert name == 'gru_corrected_rollout'
+    assert name == 'gru_dw_relative'
     default_model = load_default('gru')
     assert default_model.architecture.dry_weight_relative is not None
-    assert default_model.info['rollout']['config']['correction_gain'] == 0.25
+    assert 'correction_gain' not in default_model.info['rollout']['config']
+    assert load_checkpoint(MODELS / CORRECTED).info['rollout']['config'][
+        'correction_gain'] == 0.25
     gates = {n: {g.what: g for g in shipped_response_gates(n, 'gru')}
-             for n in (name, INPUT_WEIGHTED, UNCORRECTED)}
+             for n in (name, INPUT_WEIGHTED, CORRECTED)}
     table = gates_markdown({n: list(g.values()) for n, g in gates.items()})
     default = gates[name]
     assert all_passed(list(default.values())), table
-    for key in ('dw_co2_day_3h', 'dw_co2_day_6h (reported)', 'dw_heat_night_3h',
-                'dw_heat_night_6h'):
+    for key in ('dw_co2_day_3h', 'dw_heat_night_3h', 'dw_heat_night_6h'):
         assert default[key].value < 0.3, table
     assert gates[INPUT_WEIGHTED]['dw_heat_night_6h'].value > 0.3, table
-    assert gates[UNCORRECTED]['dw_co2_day_6h (reported)'].value > 0.3, table
+    key = 'dw_co2_day_6h (reported)'
+    assert gates[CORRECTED][key].value < 0.3 < default[key].value, table
+    young = 'u_co2 by day, young crop: value error / cost (reported)'
+    assert default[young].value < gates[INPUT_WEIGHTED][young].value, table
     one_step = {n: {g.header: g for g in one_step_gates(p)}
                 for n, p in ((name, default_model),
                              (INPUT_WEIGHTED, load_checkpoint(MODELS / INPUT_WEIGHTED)))}
