@@ -8,8 +8,8 @@ import sys
 from types import FrameType
 
 from greenhouse_ros import __version__
-from greenhouse_ros.cli import (back_off, bench, crossval, dataset, replay, run, score, simulate,
-                                train)
+from greenhouse_ros.cli import (average, back_off, bench, crossval, dataset, replay, run, score,
+                                simulate, train)
 from greenhouse_ros.errors import GreenhouseError
 from greenhouse_ros.sweeps import SweepError
 
@@ -20,6 +20,7 @@ SUBCOMMANDS = {
     'replay': (replay, "publish a bag's topics on the live ROS 2 graph with its clock"),
     'dataset': (dataset, 'generate training data from closed-loop MPC runs over weather'),
     'train': (train, 'train one BiGRU/BiLSTM predictor and score it on held-out data'),
+    'average': (average, "average the weights of one recipe's runs of several seeds"),
     'crossval': (crossval, "10-fold cross-validation over the paper's grid, tables, figures"),
     'bench': (bench, "the paper's Table 5: every controller and horizon on the same scenarios"),
     'back-off': (back_off, 'show or set the margins a checkpoint carries for its neural MPC'),

@@ -6,8 +6,12 @@ import argparse
 from pathlib import Path
 import sys
 
+import numpy as np
+from numpy.typing import NDArray
+
 from greenhouse_ros.errors import ConfigError
-from greenhouse_ros.learning.checkpoints import BACK_OFF, load_checkpoint, save_checkpoint
+from greenhouse_ros.learning.checkpoints import (BACK_OFF, load_checkpoint, Predictor,
+                                                 save_checkpoint)
 from greenhouse_ros.learning.dataset import (Episode, load_dataset, load_step_responses,
                                              StepResponses, TARGETS)
 from greenhouse_ros.learning.jacobian_training import JacobianConfig, train_jacobian
@@ -292,8 +296,26 @@ def main(args: argparse.Namespace) -> int:
         print(f'roll-out phase: {len(train_pairs.rows)} training pairs, horizons '
               f'{" ".join(map(str, rollout_config.horizons))}, best epoch '
               f'{rollout_history.best_epoch + 1}, {rollout_history.seconds:.0f} s\n')
-    result = evaluate(predictor, episodes, split.test)
-    multi = rollout_rmse(predictor, episodes, split.test[::max(1, len(split.test) // 2000)])
+    # What was measured of the --init model is not this one's: its back-off (a margin for
+    # that model's errors) least of all.
+    predictor.info = {k: v for k, v in predictor.info.items()
+                      if k not in ('input_response', 'rollout', 'rollout_earlier', 'init',
+                                   'test_jacobian', 'jacobian_phase', BACK_OFF)}
+    report_and_save(predictor, episodes, steps, split.test, args.fold, info, args.out,
+                    response_report=not args.no_response_report)
+    return 0
+
+
+def report_and_save(predictor: Predictor, episodes: list[Episode],
+                    steps: list[StepResponses | None], test: NDArray[np.int64], fold: int,
+                    info: dict[str, object], out: Path, *, response_report: bool) -> None:
+    """Score `predictor` on the held-out windows `test` (one step, 24 steps autoregressive,
+    the step responses of held-out fold `fold`, the one-step derivative, and unless told
+    not to the input-response benchmark), print the tables, add them and `info` to its
+    record and write the checkpoint to `out`."""
+    architecture = predictor.architecture
+    result = evaluate(predictor, episodes, test)
+    multi = rollout_rmse(predictor, episodes, test[::max(1, len(test) // 2000)])
     info.update({'test': result.as_dict(), 'rollout_24_rmse_physical': multi.tolist()})
     print('| | RMSE (scaled) | ' + ' | '.join(f'{t} [{u}]' for t, u in zip(TARGETS, UNITS))
           + ' |\n|---|---:|' + '---:|' * 4)
@@ -303,7 +325,7 @@ def main(args: argparse.Namespace) -> int:
           + ' | '.join(f'{v:.4g}' for v in result.persistence_rmse_physical) + ' |')
     print('| network, 24 steps autoregressive | – | '
           + ' | '.join(f'{v:.4g}' for v in multi) + ' |')
-    _, test_pairs = pair_split(episodes, steps, architecture.window, 24, args.fold)
+    _, test_pairs = pair_split(episodes, steps, architecture.window, 24, fold)
     if len(test_pairs.rows):
         pairs = rollout_rmse_pairs(predictor, episodes, steps, test_pairs, 24)
         info['test_pairs_24'] = {'pairs': len(test_pairs.rows), **pairs}
@@ -311,23 +333,15 @@ def main(args: argparse.Namespace) -> int:
               + ' | '.join(f'{v:.4g}' for v in pairs['response']) + ' |')
         print('| that response itself, RMS | – | '
               + ' | '.join(f'{v:.4g}' for v in pairs['response_true_rms']) + ' |')
-    fidelity = jacobian_fidelity(predictor, episodes,
-                                 split.test[::max(1, len(split.test) // 2000)])
+    fidelity = jacobian_fidelity(predictor, episodes, test[::max(1, len(test) // 2000)])
     info['test_jacobian'] = fidelity
     print('\n' + jacobian_markdown(fidelity))
-    # What was measured of the --init model is not this one's: its back-off (a margin for
-    # that model's errors) least of all.
-    predictor.info = {**{k: v for k, v in predictor.info.items()
-                         if k not in ('input_response', 'rollout', 'rollout_earlier', 'init',
-                                      'test_jacobian', 'jacobian_phase', BACK_OFF)},
-                      **info}
-    if not args.no_response_report:
+    predictor.info = {**predictor.info, **info}
+    if response_report:
         from greenhouse_ros.learning.neural_prediction import NeuralPrediction
-        from greenhouse_ros.learning.response import response_report
-        report = response_report(NeuralPrediction(predictor), architecture.arch)
+        from greenhouse_ros.learning.response import response_report as report_of
+        report = report_of(NeuralPrediction(predictor), architecture.arch)
         predictor.info['input_response'] = report.summary()
         print('\n' + report.markdown())
-    weights, meta = save_checkpoint(predictor, args.out)
-    print(f'\nwrote {weights} and {meta}',
-          file=sys.stderr)
-    return 0
+    weights, meta = save_checkpoint(predictor, out)
+    print(f'\nwrote {weights} and {meta}', file=sys.stderr)

@@ -52,10 +52,10 @@ def test_direct_rti_follows_sqpmethod_step_for_step(name, line_search_steps, wea
     """The same closed loop, cold start (ten iterations) included, to rounding. sqpmethod's
     convergence test is off (tol 1e-12): at NEURAL_MPC's 1e-4 it stops at a point that meets
     the tolerance, where the direct iteration takes every iteration it is given, and on the
-    flat problem of the GRU default (`gru_dw_relative`) those further steps still move an
-    input by up to 5e-4 on the first sample, so the two loops part by 7e-3 within 24 steps
-    (with `gru_input_weighted` by 1e-7; both measured once, with this test at tol 1e-4). The
-    step itself is what is compared here."""
+    flat problem of the GRU default of 2026-12-21 (`gru_dw_relative`) those further steps
+    still move an input by up to 5e-4 on the first sample, so the two loops part by 7e-3
+    within 24 steps (with `gru_input_weighted` by 1e-7; both measured once, with this test at
+    tol 1e-4). The step itself is what is compared here."""
     runs = {method: _run(name, method, weather, 24, line_search_steps=line_search_steps,
                          tol=1e-12)
             for method in ('sqpmethod', 'direct')}

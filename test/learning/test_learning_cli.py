@@ -103,6 +103,44 @@ def test_rollout_training_from_step_responses_and_the_response_report(tiny_datas
     assert wrong.returncode == 2 and 'window=6' in wrong.stderr
 
 
+def test_average_of_two_seeds_fine_tuned_from_one_checkpoint(tiny_dataset, tmp_path):
+    import torch
+    base = tmp_path / 'base'
+    run('train', '--data', str(tiny_dataset), '--arch', 'gru', '--window', '4', '--epochs', '1',
+        '--out', str(base), '--no-response-report')
+    run('back-off', str(base), '--temp-c', '0.3', '0.6')
+    seeds = []
+    for seed in (1, 2):
+        seeds.append(tmp_path / f'seed{seed}')
+        run('train', '--data', str(tiny_dataset), '--init', str(base), '--jacobian-steps', '5',
+            '--jacobian-windows', '50', '--jacobian-batch', '8', '--seed', str(seed),
+            '--out', str(seeds[-1]), '--no-response-report')
+        run('back-off', str(seeds[-1]), '--temp-c', '0.3', '0.6')
+    out = tmp_path / 'average'
+    result = run('average', *map(str, seeds), '--data', str(tiny_dataset), '--out', str(out),
+                 '--no-response-report')
+    assert f'average of 2 checkpoints fine-tuned from {base}' in result.stdout
+    assert '| network, 1 step |' in result.stdout and 'fold 9 held out' in result.stdout
+    meta = json.loads(out.with_suffix('.json').read_text())
+    assert [m['checkpoint'] for m in meta['average_of']] == list(map(str, seeds))
+    assert [m['jacobian_phase']['config']['seed'] for m in meta['average_of']] == [1, 2]
+    assert meta['init']['checkpoint'] == str(base) and meta['fold'] == 9
+    assert meta['mpc_back_off'] == {'temp_c': [0.3, 0.6]} and 'test' in meta
+    states = [torch.load(p.with_suffix('.pt'), weights_only=True) for p in (*seeds, out)]
+    for key, value in states[2].items():
+        torch.testing.assert_close(value, (states[0][key] + states[1][key]) / 2)
+    # A network trained from scratch, or the output over a member: refused, nothing written.
+    written = seeds[1].with_suffix('.pt').read_bytes()
+    for members, target, message in (((base, seeds[0]), tmp_path / 'x', 'no --init checkpoint'),
+                                     (seeds, seeds[1], 'is one of the checkpoints')):
+        wrong = subprocess.run([EXE, 'average', *map(str, members), '--data', str(tiny_dataset),
+                                '--out', str(target)], capture_output=True, text=True,
+                               timeout=600)
+        assert wrong.returncode == 2 and message in wrong.stderr, wrong.stderr
+    assert not (tmp_path / 'x.pt').exists()
+    assert seeds[1].with_suffix('.pt').read_bytes() == written
+
+
 def test_crossval_writes_tables_and_figures_and_resumes(tiny_dataset, tmp_path):
     out = tmp_path / 'cv'
     args = ['crossval', '--data', str(tiny_dataset), '--out', str(out), '--window', '4',
