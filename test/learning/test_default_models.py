@@ -5,7 +5,7 @@ import functools
 import numpy as np
 import pytest
 
-from greenhouse_ros.learning.checkpoints import load_checkpoint
+from greenhouse_ros.learning.checkpoints import BACK_OFF, load_checkpoint
 from greenhouse_ros.learning.default_models import (default_checkpoint, DEFAULTS, load_default,
                                                     MODELS)
 from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
@@ -70,10 +70,13 @@ ROLLOUT_ONLY = MODELS / 'gru_rollout'
 """The GRU default before the derivative training (roll-outs alone), shipped for comparison."""
 INPUT_WEIGHTED = 'gru_input_weighted'
 """The GRU default of 2026-12-18 to 2026-12-21, shipped for comparison: the recipe of the
-default since (`gru_dw_relative`) without the relative dry-weight head."""
+defaults since without the relative dry-weight head."""
+SEED_1 = 'gru_dw_relative'
+"""The GRU default of 2026-12-21 to 2026-12-24, shipped for comparison: the default's recipe,
+one seed."""
 CORRECTED = 'gru_corrected_rollout'
-"""The GRU default of 2026-12-24 for a day, shipped for comparison: the default's recipe with
-its roll-out epochs on the prediction as the offset-free correction corrects it."""
+"""The GRU default for part of 2026-12-24, shipped for comparison: the default's recipe with
+its roll-out epochs on the prediction as the offset-free correction corrects it, one seed."""
 
 
 def _dry_weight_derivative(path, episode):
@@ -163,28 +166,29 @@ def test_weighting_ventilations_pairs_brings_its_value_by_day_closer():
     assert gates[INPUT_WEIGHTED]['dw_co2_day_3h'].passed, table
 
 
-def test_the_gru_default_meets_both_dry_weight_response_targets_and_every_gate():
-    """The GRU default since 2026-12-21 (again since 2026-12-24), `gru_dw_relative`
-    (`gru_input_weighted`'s recipe with dry weight's change proportional to the crop, `train
-    --dry-weight-relative`, seed 1; models/MODEL_CARD.md): dry weight's answer to CO2 by day
-    and to heating at night both within the issue's 30 % of van Henten's after 3 h, where
-    `gru_input_weighted` misses heating at night, a young crop's CO2 step by day valued
-    closer, and every gate of a default passed. What it gave up against
-    `gru_corrected_rollout` (the same recipe with the corrected roll-out, the default of
-    2026-12-24 for a day, better closed loops on seed 1 only): CO2 by day after 6 h, within
-    30 % there and not here. Its price against `gru_input_weighted`: one step ahead its
-    dry-weight error on an unseen record is more than twice as large (the head multiplies the
-    network's error by the crop)."""
+def test_the_gru_default_is_an_average_of_seeds_and_meets_every_gate():
+    """The GRU default since 2026-12-24, `gru_seed_average`: the mean of the weights of three
+    runs of `gru_dw_relative`'s recipe (`gru_input_weighted`'s with dry weight's change
+    proportional to the crop, `train --dry-weight-relative`) that differ in the seed of their
+    second command alone (`greenhouse-ros average`; models/MODEL_CARD.md). Dry weight's answer
+    to CO2 by day and to heating at night within the issue's 30 % of van Henten's after 3 h,
+    where `gru_input_weighted` misses heating at night, a young crop's CO2 step by day valued
+    three times closer; CO2's by day after 6 h nearer than with the recipe's seed 1
+    (`gru_dw_relative`), not as near as `gru_corrected_rollout`'s seed; every gate of a
+    default passed. Its price against `gru_input_weighted`: one step ahead its dry-weight
+    error on an unseen record is more than twice as large (the head multiplies the network's
+    error by the crop)."""
     from greenhouse_ros.learning.acceptance import all_passed, gates_markdown, one_step_gates
     name = DEFAULTS['gru']
-    assert name == 'gru_dw_relative'
+    assert name == 'gru_seed_average'
     default_model = load_default('gru')
     assert default_model.architecture.dry_weight_relative is not None
-    assert 'correction_gain' not in default_model.info['rollout']['config']
-    assert load_checkpoint(MODELS / CORRECTED).info['rollout']['config'][
-        'correction_gain'] == 0.25
+    members = default_model.info['average_of']
+    assert [m['rollout']['config']['seed'] for m in members] == [1, 2, 3]
+    assert {m['rollout']['config'].get('correction_gain', 0) for m in members} == {0}
+    assert default_model.info[BACK_OFF] == load_checkpoint(MODELS / SEED_1).info[BACK_OFF]
     gates = {n: {g.what: g for g in shipped_response_gates(n, 'gru')}
-             for n in (name, INPUT_WEIGHTED, CORRECTED)}
+             for n in (name, INPUT_WEIGHTED, SEED_1, CORRECTED)}
     table = gates_markdown({n: list(g.values()) for n, g in gates.items()})
     default = gates[name]
     assert all_passed(list(default.values())), table
@@ -192,9 +196,10 @@ def test_the_gru_default_meets_both_dry_weight_response_targets_and_every_gate()
         assert default[key].value < 0.3, table
     assert gates[INPUT_WEIGHTED]['dw_heat_night_6h'].value > 0.3, table
     key = 'dw_co2_day_6h (reported)'
-    assert gates[CORRECTED][key].value < 0.3 < default[key].value, table
+    assert gates[CORRECTED][key].value < 0.3 < default[key].value < gates[SEED_1][key].value, \
+        table
     young = 'u_co2 by day, young crop: value error / cost (reported)'
-    assert default[young].value < gates[INPUT_WEIGHTED][young].value, table
+    assert default[young].value < gates[INPUT_WEIGHTED][young].value / 2, table
     one_step = {n: {g.header: g for g in one_step_gates(p)}
                 for n, p in ((name, default_model),
                              (INPUT_WEIGHTED, load_checkpoint(MODELS / INPUT_WEIGHTED)))}
