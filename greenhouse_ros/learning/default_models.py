@@ -8,28 +8,26 @@ from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.checkpoints import load_checkpoint, Predictor
 
 MODELS = Path(__file__).resolve().parents[1] / 'models'
-DEFAULTS = {'gru': 'gru_seed_average', 'lstm': 'lstm_seed_average'}
+DEFAULTS = {'gru': 'gru_seed_average', 'lstm': 'lstm_jacobian_young'}
 """The neural MPC's predictor of each family when none is given; others ship beside them
 (models/MODEL_CARD.md). The GRU's, since 2026-12-24: `gru_seed_average`, the mean of the
 weights (`greenhouse-ros average`) of three runs of `gru_dw_relative`'s recipe that differ in
-the seed of their second command alone: roll-outs of the MPC's own prediction, then the plant's
-one-step derivative with the young crop weighted and dry weight's change proportional to the
-crop (`train --dry-weight-relative`), then roll-out epochs with that term kept (young-crop
-pairs x30), the horizon sum of dry weight's response weighted 60 and the pairs that step
-ventilation x5, CO2 x2. A seed moves that recipe's closed loops by up to 0.05 Hfl m-2; the
-average's GRU24 was above the three seeds' mean EPI on every scenario, by the rule fixed before
-it ran. `gru_dw_relative` (the GRU default of 2026-12-21: that recipe's seed 1) and
-`gru_corrected_rollout` (for part of 2026-12-24: the recipe with its roll-out epochs on the
-prediction as the offset-free correction corrects it, worse by its seeds' mean) ship for
-comparison. The LSTM's, since 2026-12-24: `lstm_seed_average`, the same kind of average of
-three seeds of `lstm_jacobian_young`'s recipe (the LSTM default before, shipped for
-comparison): the same without the relative head, young-crop pairs x10 and the dry-weight sum
-weighted 10 (heavier, it answered CO2 by day worse), no input weights; above its seeds' mean on
-three of the four scenarios. `gru_input_weighted` (the GRU default of 2026-12-18: without the
-relative head; below the thermostat on `paper-week`), `gru_dw_sum` (without the input weights),
-`gru_jacobian_young` (dry-weight sum weighted 10), `gru_rollout` and `lstm_rollout` (roll-outs
-alone), and `gru_jacobian` (the derivative without the young crop's weight) ship for
-comparison."""
+the seed of their second command alone: roll-outs of the MPC's own prediction, then the
+plant's one-step derivative with the young crop weighted and dry weight's change
+proportional to the crop (`train --dry-weight-relative`), then roll-out epochs with that term
+kept (young-crop pairs x30), the horizon sum of dry weight's response weighted 60 and the
+pairs that step ventilation x5, CO2 x2. A seed moves that recipe's closed loops by up to 0.05
+Hfl m-2; the average's GRU24 was above the three seeds' mean EPI on every scenario, by the
+rule fixed before it ran. `gru_dw_relative` (the GRU default of 2026-12-21: that recipe's seed
+1) and `gru_corrected_rollout` (for part of 2026-12-24: the recipe with its roll-out epochs
+on the prediction as the offset-free correction corrects it, worse by its seeds' mean) ship
+for comparison. The LSTM's: the same without the relative head, young-crop pairs x10 and the
+dry-weight sum weighted 10 (heavier, it answered CO2 by day worse), no input weights, one
+seed. `gru_input_weighted` (the GRU default of 2026-12-18: without the relative head; below
+the thermostat on `paper-week`), `gru_dw_sum` (without the input weights),
+`gru_jacobian_young` (dry-weight sum weighted 10), `gru_rollout` and `lstm_rollout`
+(roll-outs alone), and `gru_jacobian` (the derivative without the young crop's weight) ship
+for comparison."""
 
 
 def default_checkpoint(arch: str) -> Path:

@@ -209,23 +209,6 @@ def test_the_gru_default_is_an_average_of_seeds_and_meets_every_gate():
     assert one_step[name][key].value > 2 * one_step[INPUT_WEIGHTED][key].value, table
 
 
-def test_the_lstm_default_is_an_average_of_seeds_of_the_recipe_before():
-    """The LSTM default since 2026-12-24, `lstm_seed_average`: the mean of the weights of
-    three runs of `lstm_jacobian_young`'s second command (the LSTM default before, shipped for
-    comparison) that differ in `--seed` alone (0, 1, 2), with its back-off; the gates of
-    every shipped default above hold it."""
-    name = DEFAULTS['lstm']
-    assert name == 'lstm_seed_average'
-    model, before = load_default('lstm'), load_checkpoint(MODELS / 'lstm_jacobian_young')
-    members = [m['rollout']['config'] for m in model.info['average_of']]
-    assert [m['seed'] for m in members] == [0, 1, 2]
-    recipe = {k: v for k, v in before.info['rollout']['config'].items() if k != 'seed'}
-    for member in members:
-        assert {k: member[k] for k in recipe} == recipe
-        assert member['input_weights'] == [1.0, 1.0, 1.0] and member['correction_gain'] == 0
-    assert model.info[BACK_OFF] == before.info[BACK_OFF] == {'temp_c': [0.15, 0.5]}
-
-
 def test_each_shipped_default_plans_with_the_back_off_it_was_measured_with():
     # The GRU default plans with the offset-free correction inside its prediction at gain
     # 0.25, which lets it keep 0.12 °C inside the temperature minimum at the first stage
