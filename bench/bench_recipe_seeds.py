@@ -3,12 +3,15 @@ recipe's mean, and the paired difference by seed.
 
 Usage: python bench/bench_recipe_seeds.py --recipe NAME CKPT [CKPT ...] --recipe NAME CKPT ...
        [--controller gru] [--horizon 24] [--scenarios S ...] [--days D] [--jobs 2]
+       [--average]
 The i-th checkpoint of every recipe is taken as seed i (the recipe's commands with `--seed`
 i), so each recipe after the first is compared with the first seed by seed. Every closed loop
 is the neural MPC with the checkpoint's own back-off (NEURAL_MPC as make_controller builds it:
 `bench_neural_settings.py ... --checkpoint C -`). Prints one row per checkpoint (EPI per
 scenario, with its heating and fallback share), each recipe's mean, and per later recipe the
-mean paired difference against the first with the seeds it wins and ties. One run per
+mean paired difference against the first with the seeds it wins and ties; with --average
+also the closed loop of each recipe's checkpoints averaged into one (`greenhouse-ros
+average`'s mean of the weights, refused as it refuses), beside that recipe's mean. One run per
 setting says little: a seed alone moved a scenario's EPI by up to 0.05 Hfl m-2
 (MODEL_CARD.md, "Checks after shipping"), more than most settings did.
 """
@@ -16,7 +19,9 @@ setting says little: a seed alone moved a scenario's EPI by up to 0.05 Hfl m-2
 import argparse
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from pathlib import Path
 import sys
+import tempfile
 
 import numpy as np
 
@@ -49,9 +54,21 @@ def closed_loop(controller: str, horizon: int, checkpoint: str, scenario: str,
     return Loop(s.epi_hfl_m2, s.heating_kwh_m2, s.fallback_pct)
 
 
+def average_checkpoint(name: str, checkpoints: list[str], folder: Path) -> str:
+    """The recipe's checkpoints averaged into one, written to `folder`; its path."""
+    from greenhouse_ros.learning.averaging import average_weights
+    from greenhouse_ros.learning.checkpoints import load_checkpoint, save_checkpoint
+    average = average_weights([(c, load_checkpoint(c)) for c in checkpoints])
+    path = folder / f'{name}_average'
+    save_checkpoint(average, path)
+    return str(path)
+
+
 def summary(recipes: dict[str, list[str]], loops: dict[tuple[str, str], Loop],
-            scenarios: tuple[str, ...]) -> str:
-    """The markdown tables: a row per checkpoint, a mean per recipe, paired differences."""
+            scenarios: tuple[str, ...], averages: dict[str, str] | None = None) -> str:
+    """The markdown tables: a row per checkpoint, a mean per recipe (and the closed loop of
+    its checkpoints averaged, where `averages` names one), paired differences."""
+    averages = averages or {}
     head = '| recipe | checkpoint | ' + ' | '.join(f'`{s}`' for s in scenarios) + ' |'
     rule = '|---|---|' + '---:|' * len(scenarios)
     rows = [head, rule]
@@ -65,6 +82,14 @@ def summary(recipes: dict[str, list[str]], loops: dict[tuple[str, str], Loop],
             rows.append(f'| {name} | {c} | ' + ' | '.join(cells) + ' |')
         rows.append(f'| **{name}: mean of {len(checkpoints)}** | | '
                     + ' | '.join(f'**{v:.4f}**' for v in epi[name].mean(axis=0)) + ' |')
+        if name in averages:
+            a = averages[name]
+            rows.append(f'| **{name}: average of {len(checkpoints)}** | {a} | ' + ' | '.join(
+                f'**{loops[a, s].epi:.4f}** ({loops[a, s].epi - mean:+.4f} on the mean, '
+                f'{loops[a, s].heating:.2f} kWh m-2'
+                + (f', {loops[a, s].fallback_pct:.1f} % fallbacks'
+                   if loops[a, s].fallback_pct else '') + ')'
+                for s, mean in zip(scenarios, epi[name].mean(axis=0))) + ' |')
     first, *others = recipes
     if others:
         rows += ['', f'Paired by seed against `{first}` (mean EPI difference [Hfl m-2]; seeds '
@@ -91,14 +116,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument('--scenarios', nargs='+', default=list(SCENARIOS))
     parser.add_argument('--days', type=float, help="override each scenario's length")
     parser.add_argument('--jobs', type=int, default=2)
+    parser.add_argument('--average', action='store_true',
+                        help="also each recipe's checkpoints averaged into one (at least two)")
     args = parser.parse_args(argv)
     recipes: dict[str, list[str]] = {}
     for name, *checkpoints in args.recipe:
         if not checkpoints or name in recipes:
             parser.error(f'--recipe {name}: needs a new name and at least one checkpoint')
         recipes[name] = checkpoints
-    tasks = [(c, s) for checkpoints in recipes.values() for c in checkpoints
-             for s in args.scenarios]
+    folder = Path(tempfile.mkdtemp(prefix='recipe_averages_'))
+    averages = ({name: average_checkpoint(name, checkpoints, folder)
+                 for name, checkpoints in recipes.items() if len(checkpoints) > 1}
+                if args.average else {})
+    # A checkpoint named in two recipes runs once on each scenario.
+    tasks = list(dict.fromkeys((c, s) for checkpoints in [*recipes.values(),
+                                                          list(averages.values())]
+                               for c in checkpoints for s in args.scenarios))
     loops: dict[tuple[str, str], Loop] = {}
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futures = {task: pool.submit(closed_loop, args.controller, args.horizon, *task,
@@ -109,7 +142,7 @@ def main(argv: list[str] | None = None) -> None:
                   file=sys.stderr, flush=True)
     print(f'{args.controller.upper()}{args.horizon}, each checkpoint with its own back-off; '
           'EPI [Hfl m-2] (heating):')
-    print(summary(recipes, loops, tuple(args.scenarios)))
+    print(summary(recipes, loops, tuple(args.scenarios), averages))
 
 
 if __name__ == '__main__':

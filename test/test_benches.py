@@ -340,6 +340,13 @@ def test_recipe_seeds_bench_averages_each_recipe_and_pairs_the_later_ones_by_see
     assert '| **b: mean of 2** | | **1.2500** | **3.0000** |' in text
     # x: b1 - a1 = +0.5 (won), b2 - a2 = -1.0; y: +1e-5 (a tie) and -1.0
     assert '| b | -0.2500 (1 won, 0 tied of 2) | -0.5000 (0 won, 1 tied of 2) |' in text
+    # An average's row beside its recipe's mean; it is no seed, so not in the paired table.
+    loops.update({('avg_a', 'x'): Loop(1.6, 5.5, 0.0), ('avg_a', 'y'): Loop(3.4, 5.5, 1.0)})
+    text = seeds.summary({'a': ['a1', 'a2'], 'b': ['b1', 'b2']}, loops, ('x', 'y'),
+                         {'a': 'avg_a'})
+    assert ('| **a: average of 2** | avg_a | **1.6000** (+0.1000 on the mean, 5.50 kWh m-2) '
+            '| **3.4000** (-0.1000 on the mean, 5.50 kWh m-2, 1.0 % fallbacks) |') in text
+    assert text.count('avg_a') == 1
 
 
 def test_recipe_seeds_bench_runs_each_checkpoint_on_each_scenario():
@@ -348,11 +355,16 @@ def test_recipe_seeds_bench_runs_each_checkpoint_on_each_scenario():
         [sys.executable, str(BENCH / 'bench_recipe_seeds.py'), '--horizon', '4', '--days',
          '0.05', '--scenarios', 'paper-week', '--jobs', '2',
          '--recipe', 'old', str(models / 'gru_corrected_rollout'),
-         '--recipe', 'new', str(models / DEFAULTS['gru'])],
+         '--recipe', 'new', str(models / DEFAULTS['gru']),
+         '--recipe', 'both', str(models / 'gru_corrected_rollout'), str(models / DEFAULTS['gru']),
+         '--average'],
         capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert '[2/2]' in result.stderr
+    assert '[3/3]' in result.stderr   # two checkpoints, each once, and one average
     rows = {line.split('|')[1].strip(): line for line in result.stdout.splitlines()
             if line.startswith('| ')}
     assert 'gru_corrected_rollout' in rows['old'] and '**old: mean of 1**' in rows
     assert rows['new'].endswith(' tied of 1) |')   # the paired row
+    # Both shipped GRUs were fine-tuned from one first model, so they average into one.
+    assert ' on the mean, ' in rows['**both: average of 2**']
+    assert 'both_average' in rows['**both: average of 2**']
