@@ -124,22 +124,23 @@ def main(argv: list[str] | None = None) -> None:
         if not checkpoints or name in recipes:
             parser.error(f'--recipe {name}: needs a new name and at least one checkpoint')
         recipes[name] = checkpoints
-    folder = Path(tempfile.mkdtemp(prefix='recipe_averages_'))
-    averages = ({name: average_checkpoint(name, checkpoints, folder)
-                 for name, checkpoints in recipes.items() if len(checkpoints) > 1}
-                if args.average else {})
-    # A checkpoint named in two recipes runs once on each scenario.
-    tasks = list(dict.fromkeys((c, s) for checkpoints in [*recipes.values(),
-                                                          list(averages.values())]
-                               for c in checkpoints for s in args.scenarios))
-    loops: dict[tuple[str, str], Loop] = {}
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {task: pool.submit(closed_loop, args.controller, args.horizon, *task,
-                                     args.days) for task in tasks}
-        for i, (task, future) in enumerate(futures.items(), 1):
-            loops[task] = future.result()
-            print(f'[{i}/{len(tasks)}] {task[0]} on {task[1]}: EPI {loops[task].epi:.4f}',
-                  file=sys.stderr, flush=True)
+    # The averages live as long as the closed loops that load them.
+    with tempfile.TemporaryDirectory(prefix='recipe_averages_') as folder:
+        averages = ({name: average_checkpoint(name, checkpoints, Path(folder))
+                     for name, checkpoints in recipes.items() if len(checkpoints) > 1}
+                    if args.average else {})
+        # A checkpoint named in two recipes runs once on each scenario.
+        tasks = list(dict.fromkeys((c, s) for checkpoints in [*recipes.values(),
+                                                              list(averages.values())]
+                                   for c in checkpoints for s in args.scenarios))
+        loops: dict[tuple[str, str], Loop] = {}
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            futures = {task: pool.submit(closed_loop, args.controller, args.horizon, *task,
+                                         args.days) for task in tasks}
+            for i, (task, future) in enumerate(futures.items(), 1):
+                loops[task] = future.result()
+                print(f'[{i}/{len(tasks)}] {task[0]} on {task[1]}: EPI '
+                      f'{loops[task].epi:.4f}', file=sys.stderr, flush=True)
     print(f'{args.controller.upper()}{args.horizon}, each checkpoint with its own back-off; '
           'EPI [Hfl m-2] (heating):')
     print(summary(recipes, loops, tuple(args.scenarios), averages))

@@ -108,7 +108,6 @@ def test_average_of_two_seeds_fine_tuned_from_one_checkpoint(tiny_dataset, tmp_p
     base = tmp_path / 'base'
     run('train', '--data', str(tiny_dataset), '--arch', 'gru', '--window', '4', '--epochs', '1',
         '--out', str(base), '--no-response-report')
-    run('back-off', str(base), '--temp-c', '0.3', '0.6')
     seeds = []
     for seed in (1, 2):
         seeds.append(tmp_path / f'seed{seed}')
