@@ -30,9 +30,10 @@ def main(args: argparse.Namespace) -> int:
     from greenhouse_ros.learning.averaging import average_weights, largest_weight_spread
     from greenhouse_ros.learning.checkpoints import checkpoint_files, load_checkpoint
     from greenhouse_ros.learning.train import fold_split
-    out_files = checkpoint_files(args.out)
+    # Resolved: 'models/x' and './models/x' are one file.
+    out_files = [f.resolve() for f in checkpoint_files(args.out)]
     for path in args.checkpoints:
-        if checkpoint_files(path) == out_files:
+        if [f.resolve() for f in checkpoint_files(path)] == out_files:
             raise ConfigError(f'out={str(args.out)!r}: is one of the checkpoints to average')
     members = [(str(path), load_checkpoint(path)) for path in args.checkpoints]
     average = average_weights(members)

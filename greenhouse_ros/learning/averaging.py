@@ -84,6 +84,5 @@ def average_weights(members: Sequence[tuple[str, Predictor]]) -> Predictor:
 def largest_weight_spread(members: Sequence[Predictor]) -> float:
     """The largest difference of one weight between two members: how far apart they are."""
     states = [m.model.state_dict() for m in members]
-    return max(float((torch.stack([s[k].double() for s in states]).amax(0)
-                      - torch.stack([s[k].double() for s in states]).amin(0)).max())
-               for k in states[0])
+    stacked = (torch.stack([s[k].double() for s in states]) for k in states[0])
+    return max(float((w.amax(0) - w.amin(0)).max()) for w in stacked)

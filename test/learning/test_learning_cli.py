@@ -131,7 +131,9 @@ def test_average_of_two_seeds_fine_tuned_from_one_checkpoint(tiny_dataset, tmp_p
     # A network trained from scratch, or the output over a member: refused, nothing written.
     written = seeds[1].with_suffix('.pt').read_bytes()
     for members, target, message in (((base, seeds[0]), tmp_path / 'x', 'no --init checkpoint'),
-                                     (seeds, seeds[1], 'is one of the checkpoints')):
+                                     (seeds, seeds[1], 'is one of the checkpoints'),
+                                     (seeds, seeds[1].parent / 'sub' / '..' / seeds[1].name,
+                                      'is one of the checkpoints')):
         wrong = subprocess.run([EXE, 'average', *map(str, members), '--data', str(tiny_dataset),
                                 '--out', str(target)], capture_output=True, text=True,
                                timeout=600)
