@@ -10,9 +10,11 @@ has none), both over the size of the true derivative (`rollout_training.jacobian
 neural MPC's QP sees the network only through this derivative, so this is the model error that
 the optimiser acts on, one step at a time.
 
-A second table gives each model's one-step dry-weight error by crop stage, beside
-persistence's: a model can fit the derivative on average and lose the young crop, whose
-changes are small (the Jacobian phase did: README, Neural MPC).
+Then each model's one-step dry-weight change by crop stage, by day and by night: the true
+and predicted mean change, the share of it the network predicts, its RMSE beside
+persistence's. A model can fit the derivative on average and lose the young crop, whose
+changes are small (the Jacobian phase did: README, Neural MPC; the GRU default predicts a
+quarter of the day's growth of a crop under 60 g m-2: MODEL_CARD.md).
 """
 
 from __future__ import annotations
@@ -20,20 +22,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from greenhouse_ros.cli.train import load_data
 from greenhouse_ros.learning.checkpoints import load_checkpoint
 from greenhouse_ros.learning.default_models import DEFAULTS, load_default
 from greenhouse_ros.learning.jacobians import JACOBIAN_LABELS
 from greenhouse_ros.learning.rollout_training import jacobian_fidelity
-from greenhouse_ros.learning.train import evaluate, fold_split
+from greenhouse_ros.learning.train import (evaluate_growth_by_stage, fold_split,
+                                           growth_by_stage_markdown)
 
 OUTPUTS = ('dry weight', 'CO2', 'temperature', 'RH')
-
-
-STAGES = ((0.0, 10.0), (10.0, 30.0), (30.0, 100.0), (100.0, 1000.0))
-"""Crop stages by dry weight [g m-2]: the young crop first."""
 
 
 def main() -> None:
@@ -63,22 +60,12 @@ def main() -> None:
                      f"{fidelity['older_rows_effect'][o][c]:.2f}"
                      for c in range(len(JACOBIAN_LABELS))]
             print(f'| {name} | {output} | ' + ' | '.join(cells) + ' |', flush=True)
-    print('\none step ahead, dry weight by crop stage: RMSE [g m-2] of the model \\| of '
-          'persistence (windows)\n')
-    print('| model | ' + ' | '.join(f'{lo:g}-{hi:g} g m-2' for lo, hi in STAGES) + ' |')
-    print('|---|' + '---:|' * len(STAGES))
     for name, predictor in models:
         test = fold_split(episodes, predictor.architecture.window, args.fold).test
-        index = test[::max(1, len(test) // (4 * args.windows))]
-        dry_weight = np.array([episodes[e].y[t, 0] for e, t in index])   # at the window's end
-        cells = []
-        for lo, hi in STAGES:
-            band = index[(dry_weight >= lo) & (dry_weight < hi)]
-            result = evaluate(predictor, episodes, band) if len(band) else None
-            cells.append(f'{result.rmse_physical[0]:.4f} \\| '
-                         f'{result.persistence_rmse_physical[0]:.4f} ({len(band)})'
-                         if result else '–')
-        print(f'| {name} | ' + ' | '.join(cells) + ' |', flush=True)
+        print(f"\n{name}: one step ahead, dry weight's change by crop stage "
+              '[g m-2 per 900 s] (`learning.train.growth_by_stage`)\n')
+        print(growth_by_stage_markdown(evaluate_growth_by_stage(predictor, episodes, test)),
+              flush=True)
 
 
 if __name__ == '__main__':

@@ -259,7 +259,7 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
                              '--data', str(folder), '--windows', '50'],
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    derivatives, stages = result.stdout.split('dry weight by crop stage')
+    derivatives, *stages = result.stdout.split("one step ahead, dry weight's change by crop")
     body = [line for line in derivatives.splitlines() if line.startswith('| ')
             and line.split(' | ')[0][2:] in DEFAULTS.values()]
     assert [line.split(' | ')[:2] for line in body] == [
@@ -269,15 +269,20 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
         cells = line.strip('| ').split(' | ')[2:]
         pairs = [[float(v) for v in cell.split(' \\| ')] for cell in cells]
         assert len(pairs) == 7 and all(v >= 0 for pair in pairs for v in pair)
-    # The one-step table by crop stage: each model, four stages, the young crop's filled in
-    # (two days from the start hold no grown crop: those cells are dashes).
-    rows = [line.strip('| ').split(' | ') for line in stages.splitlines()
-            if line.startswith('| ') and line.split(' | ')[0][2:] in DEFAULTS.values()]
-    assert [row[0] for row in rows] == [DEFAULTS['gru'], DEFAULTS['lstm']]
-    for row in rows:
-        assert len(row) == 5 and row[-1] == '–'
-        model, persistence = (float(v) for v in row[1].split(' (')[0].split(' \\| '))
-        assert model > 0 and persistence > 0 and int(row[1].split(' (')[1].rstrip(')')) > 0
+    # The one-step table by crop stage, one per model: two days from planting hold only the
+    # young crop, which loses weight by night (the held-out tenth may hold no day).
+    assert [derivatives.splitlines()[-1]] + [s.splitlines()[-1] for s in stages[:-1]] == [
+        f'{DEFAULTS[m]}: ' for m in ('gru', 'lstm')]
+    for table in stages:
+        rows = [line.strip('| ').split(' | ') for line in table.splitlines()
+                if line.startswith('| day') or line.startswith('| night')]
+        assert rows and {row[1] for row in rows} == {'0-60'}
+        assert [row[0] for row in rows] in (['day', 'night'], ['day'], ['night'])
+        for row in rows:
+            windows, true_change, predicted = int(row[2]), float(row[3]), float(row[4])
+            assert windows > 0 and (true_change < 0 or row[0] == 'day')
+            model, persistence = (float(v) for v in row[6].split(' \\| '))
+            assert model > 0 and persistence > 0 and predicted == predicted
 
 
 def test_model_gates_bench_marks_the_gate_a_model_fails_and_exits_1():

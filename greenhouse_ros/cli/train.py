@@ -19,8 +19,9 @@ from greenhouse_ros.learning.networks import Architecture
 from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, jacobian_markdown,
                                                       pair_split, rollout_rmse_pairs,
                                                       RolloutConfig, train_rollout)
-from greenhouse_ros.learning.train import (evaluate, fold_split, rollout_rmse, train, TrainConfig,
-                                           with_relative_dry_weight)
+from greenhouse_ros.learning.train import (evaluate, evaluate_growth_by_stage, fold_split,
+                                           growth_by_stage_markdown, rollout_rmse, train,
+                                           TrainConfig, with_relative_dry_weight)
 
 UNITS = ('g m-2', 'ppm', '°C', '%')
 
@@ -300,7 +301,8 @@ def main(args: argparse.Namespace) -> int:
     # that model's errors) least of all.
     predictor.info = {k: v for k, v in predictor.info.items()
                       if k not in ('input_response', 'rollout', 'rollout_earlier', 'init',
-                                   'test_jacobian', 'jacobian_phase', BACK_OFF)}
+                                   'test_jacobian', 'test_dry_weight_by_stage',
+                                   'jacobian_phase', BACK_OFF)}
     report_and_save(predictor, episodes, steps, split.test, args.fold, info, args.out,
                     response_report=not args.no_response_report)
     return 0
@@ -333,6 +335,10 @@ def report_and_save(predictor: Predictor, episodes: list[Episode],
               + ' | '.join(f'{v:.4g}' for v in pairs['response']) + ' |')
         print('| that response itself, RMS | – | '
               + ' | '.join(f'{v:.4g}' for v in pairs['response_true_rms']) + ' |')
+    growth = evaluate_growth_by_stage(predictor, episodes, test)
+    info['test_dry_weight_by_stage'] = growth
+    print("\none step ahead, dry weight's change by crop stage [g m-2 per 900 s]\n"
+          + growth_by_stage_markdown(growth))
     fidelity = jacobian_fidelity(predictor, episodes, test[::max(1, len(test) // 2000)])
     info['test_jacobian'] = fidelity
     print('\n' + jacobian_markdown(fidelity))

@@ -221,6 +221,65 @@ def evaluate(predictor: Predictor, episodes: list[Episode], index: NDArray[np.in
         samples=len(index))
 
 
+CROP_STAGES_G_M2 = ((0.0, 60.0), (60.0, 150.0), (150.0, math.inf))
+"""Dry-weight bands [g m-2] of `growth_by_stage`: the young crop first."""
+RADIATION_COLUMN = FEATURES.index('d_rad')
+
+
+def growth_by_stage(predicted: NDArray[np.float64], target: NDArray[np.float64],
+                    current: NDArray[np.float64], radiation_w_m2: NDArray[np.float64],
+                    stages: tuple[tuple[float, float], ...] = CROP_STAGES_G_M2
+                    ) -> list[dict[str, float | str | int | None]]:
+    """One step ahead, dry weight's change by crop stage and by day (radiation > 0) and night:
+    per band the windows, the mean true and predicted change [g m-2 per 900 s], their ratio
+    (`share`: the part of the growth, or of the night's loss, the network predicts) and the
+    RMSE beside persistence's. Arrays (n, 4) of y [g m-2, ...] and (n,) of radiation; a band
+    without windows is left out; the last band's open upper end and a share of no change are
+    None (JSON has no infinity). The RMSE over all windows hides a bias of the young crop,
+    whose changes are the smallest and whose growth the MPC buys first."""
+    true_change = target[:, 0] - current[:, 0]
+    error = predicted[:, 0] - target[:, 0]
+    rows: list[dict[str, float | str | int | None]] = []
+    for period, in_period in (('day', radiation_w_m2 > 0), ('night', radiation_w_m2 <= 0)):
+        for low, high in stages:
+            band = in_period & (current[:, 0] >= low) & (current[:, 0] < high)
+            if not band.any():
+                continue
+            mean_true = float(np.mean(true_change[band]))
+            mean_predicted = float(np.mean(predicted[band, 0] - current[band, 0]))
+            rows.append({
+                'period': period, 'low_g_m2': low,
+                'high_g_m2': high if math.isfinite(high) else None,
+                'windows': int(band.sum()), 'true_change': mean_true,
+                'predicted_change': mean_predicted,
+                'share': mean_predicted / mean_true if mean_true != 0 else None,
+                'rmse': float(np.sqrt(np.mean(error[band] ** 2))),
+                'persistence_rmse': float(np.sqrt(np.mean(true_change[band] ** 2)))})
+    return rows
+
+
+def growth_by_stage_markdown(rows: list[dict[str, float | str | int | None]]) -> str:
+    """`growth_by_stage` as a Markdown table."""
+    lines = ['| period | dry weight [g m-2] | windows | true change | predicted | share | '
+             'RMSE \\| persistence |', '|---|---|---:|---:|---:|---:|---:|']
+    for r in rows:
+        high = '' if r['high_g_m2'] is None else f"{r['high_g_m2']:g}"
+        share = '–' if r['share'] is None else f"{r['share']:.0%}"
+        lines.append(f"| {r['period']} | {r['low_g_m2']:g}-{high} | {r['windows']} | "
+                     f"{r['true_change']:.4f} | {r['predicted_change']:.4f} | "
+                     f"{share} | {r['rmse']:.4f} \\| "
+                     f"{r['persistence_rmse']:.4f} |")
+    return '\n'.join(lines)
+
+
+def evaluate_growth_by_stage(predictor: Predictor, episodes: list[Episode],
+                             index: NDArray[np.int64]
+                             ) -> list[dict[str, float | str | int | None]]:
+    """`growth_by_stage` of `predictor` on the windows `index`."""
+    x, target, current = _rows(episodes, index, predictor.architecture.window)
+    return growth_by_stage(predictor.predict(x), target, current, x[:, -1, RADIATION_COLUMN])
+
+
 @dataclass
 class History:
     train_loss: list[float] = field(default_factory=list)

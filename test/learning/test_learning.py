@@ -15,6 +15,7 @@ from greenhouse_ros.learning.dataset import Episode, FEATURES
 from greenhouse_ros.learning.networks import Architecture, parameter_count, RecurrentPredictor
 from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.learning.train import (_rows, evaluate, fit_scalers, fold_split,
+                                           growth_by_stage, growth_by_stage_markdown,
                                            rollout_rmse, train, TrainConfig, windows,
                                            with_relative_dry_weight)
 
@@ -195,6 +196,37 @@ def test_training_lowers_the_loss_deterministically():
     assert result.rmse_scaled == pytest.approx(np.sqrt(result.mse_scaled))
     assert len(result.rmse_physical) == 4 and result.samples == len(index)
     assert np.all(np.isfinite(rollout_rmse(a, episodes, index[:20], horizon=5)))
+
+
+def test_growth_by_stage_gives_each_bands_mean_change_share_and_errors_by_hand():
+    # Five windows: two young by day (true +0.1, +0.3; predicted +0.05, +0.15: half), one
+    # young by night (-0.02 predicted -0.01), one grown by day; none between 60 and 150 g.
+    current = np.zeros((5, 4))
+    current[:, 0] = [10.0, 50.0, 20.0, 200.0, 200.0]
+    target, predicted = current.copy(), current.copy()
+    target[:, 0] += [0.1, 0.3, -0.02, 0.2, -0.04]
+    predicted[:, 0] += [0.05, 0.15, -0.01, 0.2, -0.04]
+    predicted[:, 1:] += 99.0   # other outputs are not dry weight's business
+    radiation = np.array([300.0, 10.0, 0.0, 500.0, 0.0])
+    rows = growth_by_stage(predicted, target, current, radiation)
+    assert [(r['period'], r['low_g_m2'], r['high_g_m2'], r['windows']) for r in rows] == [
+        ('day', 0.0, 60.0, 2), ('day', 150.0, None, 1), ('night', 0.0, 60.0, 1),
+        ('night', 150.0, None, 1)]
+    young_day = rows[0]
+    assert young_day['true_change'] == pytest.approx(0.2)
+    assert young_day['predicted_change'] == pytest.approx(0.1)
+    assert young_day['share'] == pytest.approx(0.5)
+    assert young_day['rmse'] == pytest.approx(np.sqrt((0.05 ** 2 + 0.15 ** 2) / 2))
+    assert young_day['persistence_rmse'] == pytest.approx(np.sqrt((0.1 ** 2 + 0.3 ** 2) / 2))
+    assert rows[2]['share'] == pytest.approx(0.5) and rows[1]['share'] == pytest.approx(1.0)
+    assert rows[1]['rmse'] == 0.0
+    json.dumps(rows, allow_nan=False)   # the checkpoint's JSON takes it as it is
+    table = growth_by_stage_markdown(rows).splitlines()
+    assert table[2].startswith('| day | 0-60 | 2 | 0.2000 | 0.1000 | 50% |')
+    assert table[3].startswith('| day | 150- | 1 |')
+    # No change at all in a band: no share, not a division by zero.
+    still = growth_by_stage(current, current, current, np.zeros(5))
+    assert all(r['share'] is None for r in still) and '| – |' in growth_by_stage_markdown(still)
 
 
 def test_standardized_change_is_the_spread_of_each_outputs_change_and_is_saved(tmp_path):

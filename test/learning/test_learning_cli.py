@@ -86,6 +86,10 @@ def test_rollout_training_from_step_responses_and_the_response_report(tiny_datas
     assert meta['jacobian_phase']['config']['young_crop_weight'] == 4.0
     assert meta['jacobian_phase']['config']['young_crop_below'] == 12.0
     assert len(meta['test_jacobian']['last_row_error']) == 4
+    # Dry weight's one-step change by crop stage, in the report and the record.
+    assert "dry weight's change by crop stage" in result.stdout
+    stages = meta['test_dry_weight_by_stage']
+    assert stages and sum(r['windows'] for r in stages) == meta['test']['samples']
     fourth = tmp_path / 'after'
     run('train', '--data', str(tiny_dataset), '--init', str(third), '--fold', '0',
         '--rollout-horizons', '8', '--pairs-per-epoch', '20', '--out', str(fourth),
