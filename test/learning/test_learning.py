@@ -200,7 +200,8 @@ def test_training_lowers_the_loss_deterministically():
 
 def test_growth_by_stage_gives_each_bands_mean_change_share_and_errors_by_hand():
     # Five windows: two young by day (true +0.1, +0.3; predicted +0.05, +0.15: half), one
-    # young by night (-0.02 predicted -0.01), one grown by day; none between 60 and 150 g.
+    # young by night (-0.02 predicted -0.01), one grown by day and one by night (both right);
+    # none between 60 and 150 g.
     current = np.zeros((5, 4))
     current[:, 0] = [10.0, 50.0, 20.0, 200.0, 200.0]
     target, predicted = current.copy(), current.copy()
