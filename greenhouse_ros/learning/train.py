@@ -22,6 +22,7 @@ from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import Episode, FEATURES, TARGETS
 from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
 from greenhouse_ros.learning.scaling import MinMaxScaler
+from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
 Y_COLUMNS = [FEATURES.index(t) for t in TARGETS]
 
@@ -230,17 +231,19 @@ def growth_by_stage(predicted: NDArray[np.float64], target: NDArray[np.float64],
                     current: NDArray[np.float64], radiation_w_m2: NDArray[np.float64],
                     stages: tuple[tuple[float, float], ...] = CROP_STAGES_G_M2
                     ) -> list[dict[str, float | str | int | None]]:
-    """One step ahead, dry weight's change by crop stage and by day (radiation > 0) and night:
-    per band the windows, the mean true and predicted change [g m-2 per 900 s], their ratio
-    (`share`: the part of the growth, or of the night's loss, the network predicts) and the
-    RMSE beside persistence's. Arrays (n, 4) of y [g m-2, ...] and (n,) of radiation; a band
+    """One step ahead, dry weight's change by crop stage and by day and night (radiation
+    below NIGHT_RADIATION, the night of the scores and the MPC's bounds): per band the
+    windows, the mean true and predicted change [g m-2 per 900 s], their ratio (`share`: the
+    part of the growth, or of the night's loss, the network predicts) and the RMSE beside
+    persistence's. Arrays (n, 4) of y [g m-2, ...] and (n,) of radiation; a band
     without windows is left out; the last band's open upper end and a share of no change are
     None (JSON has no infinity). The RMSE over all windows hides a bias of the young crop,
     whose changes are the smallest and whose growth the MPC buys first."""
     true_change = target[:, 0] - current[:, 0]
     error = predicted[:, 0] - target[:, 0]
     rows: list[dict[str, float | str | int | None]] = []
-    for period, in_period in (('day', radiation_w_m2 > 0), ('night', radiation_w_m2 <= 0)):
+    night = radiation_w_m2 < NIGHT_RADIATION
+    for period, in_period in (('day', ~night), ('night', night)):
         for low, high in stages:
             band = in_period & (current[:, 0] >= low) & (current[:, 0] < high)
             if not band.any():

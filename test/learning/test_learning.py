@@ -208,7 +208,7 @@ def test_growth_by_stage_gives_each_bands_mean_change_share_and_errors_by_hand()
     target[:, 0] += [0.1, 0.3, -0.02, 0.2, -0.04]
     predicted[:, 0] += [0.05, 0.15, -0.01, 0.2, -0.04]
     predicted[:, 1:] += 99.0   # other outputs are not dry weight's business
-    radiation = np.array([300.0, 10.0, 0.0, 500.0, 0.0])
+    radiation = np.array([300.0, 10.0, 9.9, 500.0, 0.0])   # night below 10 W m-2
     rows = growth_by_stage(predicted, target, current, radiation)
     assert [(r['period'], r['low_g_m2'], r['high_g_m2'], r['windows']) for r in rows] == [
         ('day', 0.0, 60.0, 2), ('day', 150.0, None, 1), ('night', 0.0, 60.0, 1),
