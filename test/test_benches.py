@@ -2,6 +2,7 @@
 
 import importlib.util
 from pathlib import Path
+import re
 import subprocess
 import sys
 import time
@@ -330,6 +331,11 @@ def test_codec_bench_times_both_paths_of_every_message_it_checked_equal():
     for row in rows:
         slow, fast, ratio = (float(v) for v in row[2:])
         assert slow > 0 and fast > 0 and abs(slow / fast - ratio) < 0.06 + 0.05 * ratio, row
+    read = re.search(r'mcap_ros2 from the schema ([\d.]+) us, cdr.decode_diagnostic_array '
+                     r'([\d.]+) us \(([\d.]+) times faster\)', result.stdout)
+    assert read, result.stdout
+    slow, fast, ratio = (float(v) for v in read.groups())
+    assert slow > 0 and fast > 0 and abs(slow / fast - ratio) < 0.06 + 0.05 * ratio
 
 
 def test_recipe_seeds_bench_averages_each_recipe_and_pairs_the_later_ones_by_seed():

@@ -1,6 +1,6 @@
 """The graph's messages in CDR (XCDR1, as Fast DDS and rosbag2 store it), by hand:
-std_msgs/Float64MultiArray both ways, diagnostic_msgs/DiagnosticArray written, and the time
-stamp that /clock and /diagnostics begin with read.
+std_msgs/Float64MultiArray and diagnostic_msgs/DiagnosticArray both ways, and the time stamp
+that /clock and /diagnostics begin with read.
 
 The graph's nodes publish and take the contract's messages as bytes through this codec: rclpy's
 own path builds a Python message with a MultiArrayDimension object per dimension and checks
@@ -200,6 +200,66 @@ def encode_diagnostic_array(stamp_sec: int, statuses: Sequence[Status],
             string(key)
             string(value)
     return bytes(out)
+
+
+def decode_diagnostic_array(buffer: bytes, topic: str = '/diagnostics') -> list[Status]:
+    """The statuses of a serialized diagnostic_msgs/DiagnosticArray (the layout of
+    `encode_diagnostic_array`, either byte order; the header is skipped, not checked).
+
+    The bag reader counts a run's health with it: mcap_ros2's decoder, built from the schema
+    text, took about three times as long a message, and a third of the time to read a bag
+    (`bench/bench_message_codec.py`).
+    Strings are read as Fast CDR and mcap_ros2 read them (length 0 or 1: empty; the last byte
+    of the length is the terminator and not looked at).
+
+    Raises:
+        ContractError: naming `topic`, for bytes that end inside the message, a string that is
+            not UTF-8, or an encapsulation that is not plain CDR.
+    """
+    kind = _ENCAPSULATIONS.get(bytes(buffer[:2]))
+    if kind is None:
+        raise ContractError(f'{topic}: CDR encapsulation {bytes(buffer[:4]).hex()!r} is not '
+                            'plain CDR or XCDR2 (00 00, 00 01, 00 06 or 00 07)')
+    body = bytes(buffer[4:])   # (every field here aligns to 4 at most: both kinds alike)
+    u32 = struct.Struct(kind[0] + 'I')
+    at = 0
+
+    def string() -> str:
+        nonlocal at
+        at += -at % 4
+        (length,) = u32.unpack_from(body, at)
+        at += 4
+        if at + length > len(body):
+            raise struct.error('string past the end')
+        text = body[at:at + length - 1] if length > 1 else b''
+        at += length
+        try:
+            return text.decode()
+        except UnicodeDecodeError as error:
+            raise ContractError(f'{topic}: string {text[:80]!r} is not UTF-8') from error
+
+    statuses: list[Status] = []
+    try:
+        at = 8   # int32 sec, uint32 nanosec
+        string()   # frame_id
+        at += -at % 4
+        (n_status,) = u32.unpack_from(body, at)
+        at += 4
+        for _ in range(n_status):   # each takes 17 bytes or more: a forged count ends soon
+            if at >= len(body):
+                raise struct.error('status past the end')
+            level = body[at]
+            at += 1
+            name, message, hardware_id = string(), string(), string()
+            at += -at % 4
+            (n_values,) = u32.unpack_from(body, at)
+            at += 4
+            values = [(string(), string()) for _ in range(n_values)]
+            statuses.append((level, name, message, hardware_id, values))
+    except struct.error as error:
+        raise ContractError(f'{topic}: CDR payload of {len(buffer)} bytes ends inside its '
+                            f'DiagnosticArray (at byte {at + 4})') from error
+    return statuses
 
 
 def stamp_ns(buffer: bytes, topic: str = 'message') -> int:

@@ -1,6 +1,7 @@
 """Read a run back from its MCAP file, knowing only the message contract (SPEC §7).
 
-Messages are decoded with the schema stored in the file (mcap_ros2), checked against the
+Messages are read by the nodes' own codec (bag/cdr.py) on channels whose schema names the
+contract's types (Float64MultiArray, and DiagnosticArray for /diagnostics), checked against the
 contract and assembled into the core's Trajectory; a message that breaks the contract is
 counted and skipped, as the live nodes drop it. Messages are grouped by the run identity they
 carry (contract.require_run): the bag is scored on its run's (`choose_run`), the others are
@@ -18,7 +19,6 @@ from typing import Any, Iterator
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
 from greenhouse_ros.bag import cdr, contract, rosbag2
@@ -256,7 +256,6 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
     counts: dict[str, int] = {}
     assemblers: dict[str, TrajectoryAssembler] = {}   # by run identity
     rejected = 0
-    factory = DecoderFactory()
     readers = {t.name: cdr.TopicReader(t) for t in contract.TOPICS}
     health: dict[str, dict[str, NodeHealth]] = {}      # by run identity, then node
     seen_statuses: set[tuple[str, str, int]] = set()
@@ -280,7 +279,7 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
                         else None)
             if expected is None:
                 continue
-            decoder: Any = decoders.get(channel.id)   # bytes -> Sample, or a ROS message
+            decoder: Any = decoders.get(channel.id)   # bytes -> Sample, or statuses
             if decoder is None:
                 schema = schemas.get(channel.schema_id)
                 if schema is None or schema.name != expected:
@@ -290,9 +289,9 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
                 # The contract's topics are read by the nodes' own reader (bag/cdr.py), so the
                 # scorer takes or refuses a message's bytes exactly as the recorder did.
                 decoder = decoders[channel.id] = (
-                    (readers[channel.topic].read if channel.message_encoding == 'cdr' else None)
-                    if expected == contract.FLOAT64_MULTI_ARRAY
-                    else factory.decoder_for(channel.message_encoding, schema))
+                    None if channel.message_encoding != 'cdr'
+                    else readers[channel.topic].read if expected == contract.FLOAT64_MULTI_ARRAY
+                    else cdr.decode_diagnostic_array)
                 if decoder is None:
                     raise BagFormatError(f'{path}: cannot decode {channel.message_encoding!r} '
                                          f'with {schema.encoding!r} schemas')
@@ -306,11 +305,11 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
                     contract.BY_NAME[channel.topic], sample)
                 continue
             try:
-                msg = decoder(record.data)
-            except Exception:   # a broken CDR payload is a rejected message, not a crash
+                statuses = decoder(record.data)
+            except ContractError:   # a broken CDR payload is a rejected message
                 rejected += 1
                 continue
-            rejected += _add_health(health, seen_statuses, msg, record.log_time)
+            rejected += _add_health(health, seen_statuses, statuses, record.log_time)
     if not any(t.name in counts for t in contract.TOPICS):
         raise BagFormatError(f'{path}: holds none of the greenhouse topics '
                              f'({", ".join(sorted(counts)) or "no messages"})')
@@ -340,26 +339,23 @@ def read_bag(path: str | Path, *, allow_truncated: bool = False,
 
 
 def _add_health(health: dict[str, dict[str, NodeHealth]], seen: set[tuple[str, str, int]],
-                msg: Any, log_time_ns: int) -> int:
+                statuses: list[cdr.Status], log_time_ns: int) -> int:
     """Count a DiagnosticArray's statuses per run (its `run_id` value, '' if none) and node; a
     status said again for the same step (a node answering a repeated step) counts once, as
     the first message of a step does. Returns how many statuses were rejected (a level that
     is none of diagnostic_msgs')."""
     rejected = 0
-    for status in msg.status:
-        run_id = next((str(kv.value) for kv in status.values if kv.key == contract.RUN_ID_KEY),
-                      '')
-        key = (run_id, str(status.name), log_time_ns)
+    for raw_level, name, message, _, values in statuses:
+        run_id = next((value for key, value in values if key == contract.RUN_ID_KEY), '')
+        key = (run_id, name, log_time_ns)
         if key in seen:
             continue
         seen.add(key)
-        raw = status.level
         try:
-            level = Level(raw[0] if isinstance(raw, (bytes, bytearray)) else int(raw))
+            level = Level(raw_level)
         except ValueError:
             rejected += 1
             continue
-        node = str(status.name).split(':', 1)[0]
-        per_node = health.setdefault(run_id, {})
-        per_node.setdefault(node, NodeHealth()).add(level, str(status.message))
+        node = name.split(':', 1)[0]
+        health.setdefault(run_id, {}).setdefault(node, NodeHealth()).add(level, message)
     return rejected

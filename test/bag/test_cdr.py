@@ -239,3 +239,77 @@ def test_diagnostics_bytes_are_the_message_rclpy_would_write(diagnostics, run):
     assert deserialize_message(ours, DiagnosticArray) == message
     assert len(ours) == len(serialize_message(message))
     assert cdr.stamp_ns(ours) == 96 * 900 * 10 ** 9
+
+
+def statuses_of(message):
+    """What decode_diagnostic_array should give for an rclpy DiagnosticArray."""
+    return [(s.level[0], s.name, s.message, s.hardware_id, [(v.key, v.value) for v in s.values])
+            for s in message.status]
+
+
+@pytest.mark.parametrize('diagnostics', DIAGNOSTICS)
+@pytest.mark.parametrize('run', ['', RUN])
+def test_diagnostics_read_back_from_rclpys_bytes_and_ours(diagnostics, run):
+    """The bag reader's decoder gives every field of the message rclpy serialized (its padding
+    not zeroed) and of the bytes the nodes publish."""
+    message = to_diagnostic_array(96, diagnostics, run)
+    message.header.frame_id = 'serre'   # a header string the nodes leave empty
+    expected = statuses_of(message)
+    assert cdr.decode_diagnostic_array(serialize_message(message)) == expected
+    assert cdr.decode_diagnostic_array(to_diagnostic_cdr(96, diagnostics, run)) == expected
+
+
+def test_big_endian_diagnostics_read_like_little_endian_ones():
+    body = b''
+
+    def string(text: bytes) -> bytes:   # its length aligned to 4 from the body's start
+        return b'\x00' * (-len(body) % 4) + struct.pack('>I', len(text) + 1) + text + b'\x00'
+
+    def count(n: int) -> bytes:
+        return b'\x00' * (-len(body) % 4) + struct.pack('>I', n)
+    body += struct.pack('>iI', 900, 0)
+    body += string(b'')   # frame_id
+    body += count(1) + bytes([2])   # one status, level ERROR
+    for text in (b'plant_sim: health', b'clamped', b'greenhouse_ros'):
+        body += string(text)
+    body += count(1)
+    body += string(b'run_id')
+    body += string(RUN.encode())
+    assert cdr.decode_diagnostic_array(b'\x00\x00\x00\x00' + body) == [
+        (2, 'plant_sim: health', 'clamped', 'greenhouse_ros', [('run_id', RUN)])]
+
+
+def test_every_truncation_of_diagnostics_is_a_contract_error():
+    full = to_diagnostic_cdr(96, DIAGNOSTICS[3], RUN)
+    for n in range(len(full)):
+        with pytest.raises(ContractError, match='^/diagnostics: '):
+            cdr.decode_diagnostic_array(full[:n])
+
+
+def test_corrupt_diagnostics_raise_a_contract_error_or_decode_without_hanging():
+    """Random bytes changed (counts and lengths among them): an error that names the topic, or
+    statuses whose strings all came from the buffer; never a hang or another exception."""
+    rng = np.random.default_rng(5)
+    valid = [to_diagnostic_cdr(96, d, RUN) for d in DIAGNOSTICS[1:]]
+    outcomes = Counter()
+    for trial in range(2000):
+        buffer = bytearray(valid[trial % len(valid)])
+        for at in rng.integers(4, len(buffer), size=rng.integers(1, 4)):
+            buffer[at] = int(rng.integers(0, 256))
+        try:
+            statuses = cdr.decode_diagnostic_array(bytes(buffer))
+        except ContractError as error:
+            assert str(error).startswith('/diagnostics: ')
+            outcomes['refused'] += 1
+        else:
+            text = sum(len(s[1]) + len(s[2]) + len(s[3]) + sum(len(k) + len(v) for k, v in s[4])
+                       for s in statuses)
+            assert text <= len(buffer)
+            outcomes['read'] += 1
+    assert outcomes['refused'] and outcomes['read']
+
+
+def test_a_diagnostics_string_that_is_not_utf8_is_named():
+    good = to_diagnostic_cdr(96, [Diagnostic('x', Level.OK, 'ab', ())], '')
+    with pytest.raises(ContractError, match="string b'\\\\xff\\\\xfe' is not UTF-8"):
+        cdr.decode_diagnostic_array(good.replace(b'ab\x00', b'\xff\xfe\x00'))

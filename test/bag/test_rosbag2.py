@@ -11,11 +11,11 @@ from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 import yaml
 
-from greenhouse_ros.bag import BagWriter, contract, read_bag, rosbag2
-from greenhouse_ros.diagnostics import Level, plant_diagnostic
+from greenhouse_ros.bag import BagWriter, cdr, contract, read_bag, rosbag2
+from greenhouse_ros.diagnostics import Diagnostic, Level, plant_diagnostic
 from greenhouse_ros.errors import GreenhouseError
 from greenhouse_ros.nodes import _qos
-from greenhouse_ros.nodes._messages import to_diagnostic_array, to_msg
+from greenhouse_ros.nodes._messages import to_diagnostic_array, to_diagnostic_cdr, to_msg
 from greenhouse_ros.wiring import make_weather
 
 STEP_NS = 900 * 10 ** 9
@@ -23,11 +23,11 @@ RUN = 'rtest'
 """The run every message names: a third layout dimension, which rosbags decodes as any other."""
 
 
-def write_small_bag(path: Path, steps: int = 3, *, diagnostics: bool = False
-                    ) -> dict[str, int]:
+def write_small_bag(path: Path, steps: int = 3, *, diagnostics: bool = False,
+                    extra_diagnostics: tuple[bytes, ...] = ()) -> dict[str, int]:
     """A bag of `steps` control steps on four topics (and, if `diagnostics`, the plant's
-    health of this run, OK, after another run's and a runless node's, clamped); returns the
-    messages per topic."""
+    health of this run, OK, after another run's and a runless node's, clamped; then each of
+    `extra_diagnostics` at the last step); returns the messages per topic."""
     writer = BagWriter(path, metadata={'controller': 'rule', 'scenario': 'test', 'run_id': RUN})
     if diagnostics:
         writer.add_topic(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTIC_ARRAY, _qos.OFFERED)
@@ -49,6 +49,9 @@ def write_small_bag(path: Path, steps: int = 3, *, diagnostics: bool = False
             if diagnostics:
                 health = to_diagnostic_array(k, [plant_diagnostic(k, clamped=clamped)], run_id)
                 writer.write(contract.DIAGNOSTICS_TOPIC, serialize_message(health), k * STEP_NS)
+        if diagnostics and k == steps:
+            for data in extra_diagnostics:
+                writer.write(contract.DIAGNOSTICS_TOPIC, data, k * STEP_NS)
         if k < steps:
             writer.write(contract.APPLIED_CONTROL.name,
                          serialize_message(to_msg(contract.APPLIED_CONTROL, k, u, RUN)),
@@ -88,6 +91,31 @@ def test_a_bags_health_is_its_runs_own(tmp_path):
     assert set(health) == {'plant_sim'}
     assert health['plant_sim'].worst is Level.OK
     assert health['plant_sim'].counts[Level.OK.name] == 4
+
+
+def test_diagnostics_that_are_no_message_or_name_no_level_are_rejected_not_counted(tmp_path):
+    """A DiagnosticArray cut short, and a status whose level is none of diagnostic_msgs' (7),
+    beside a valid ERROR of a new node: the two count as rejected messages, the ERROR as
+    health, and the run's trajectory is read as without them."""
+    path = tmp_path / 'run' / 'run.mcap'
+    error = Diagnostic('nmpc_controller: step 3', Level.ERROR, 'solver failed', ())
+    valid = to_diagnostic_cdr(3, [error], RUN)
+    no_level = cdr.encode_diagnostic_array(3 * 900, [
+        (7, 'plant_sim: health', '', 'greenhouse_ros', [(contract.RUN_ID_KEY, RUN)])])
+    assert cdr.decode_diagnostic_array(no_level)[0][0] == 7   # read, then refused by level
+    write_small_bag(path, diagnostics=True, extra_diagnostics=(valid[:-9], no_level, valid))
+    bag = read_bag(path)
+    assert bag.trajectory.meta['rejected_messages'] == 2
+    assert bag.health['plant_sim'].counts[Level.OK.name] == 4
+    assert bag.health['nmpc_controller'].worst is Level.ERROR
+    assert bag.health['nmpc_controller'].first_worst == 'solver failed'
+    np.testing.assert_array_equal(bag.trajectory.y, read_bag(_plain(tmp_path)).trajectory.y)
+
+
+def _plain(tmp_path: Path) -> Path:
+    path = tmp_path / 'plain' / 'run.mcap'
+    write_small_bag(path)
+    return path
 
 
 def test_metadata_is_rosbag2s_version_9_in_the_folder_and_in_the_file(tmp_path):
