@@ -13,7 +13,11 @@ replayer announces each simulated day. Prints per process the memory after day 1
 last day with its growth, the CPU seconds spent in day 2 and in the last day (equal if a
 node's work per step does not grow with the season), the bag's size, the wall times and each
 layout's ratio to the in-process loop, and whether the trajectories agree (memory and CPU: the
-last round).
+last round). And where each layout's wall time went (the last round, from the replayer's log
+stamps): start-up (process start to step 0, discovery included), stepping (step 0 to the
+season's last measurement) and after it (the recorder's drain, the processes' exit, `run`
+reading the bag back and scoring it), so that a ratio's fixed costs are told from its cost a
+step.
 """
 
 import argparse
@@ -34,6 +38,9 @@ NODES = ('weather_replayer', 'plant_sim', 'nmpc_controller', 'metrics_recorder')
 GRAPH_PROCESS = 'greenhouse_graph'
 LAYOUTS = {'processes': [], 'single-process': ['--single-process']}
 _DAY = re.compile(r'day (\d+(?:\.\d+)?) of')
+_STAMP = r'\[INFO\] \[(\d+\.\d+)\] \[weather_replayer\]: '
+_FIRST_STEP = re.compile(_STAMP + r'day 0 of')
+_COMPLETE = re.compile(_STAMP + r'season complete')
 _TICKS = float(os.sysconf('SC_CLK_TCK'))   # clock ticks per second of /proc/<pid>/stat
 
 
@@ -69,11 +76,24 @@ def sample(pid: int) -> tuple[float, float] | None:
     return int(rss.group(1)) / 1024.0, (int(fields[11]) + int(fields[12])) / _TICKS
 
 
+def phases(log_text: str, started: float, ended: float) -> tuple[float, float, float]:
+    """(start-up, stepping, after the season) [s] of a run that began at `started` and ended at
+    `ended` (s since the epoch, as the ROS log stamps), from the replayer's log lines."""
+    first, complete = _FIRST_STEP.search(log_text), _COMPLETE.search(log_text)
+    if first is None or complete is None:
+        raise SystemExit("the replayer's log has no 'day 0 of' or 'season complete' line")
+    step_0, last = float(first.group(1)), float(complete.group(1))
+    return step_0 - started, last - step_0, ended - last
+
+
 def run_graph(exe: str, common: list[str], out: Path, layout: str
-              ) -> tuple[float, dict[str, dict[int, tuple[float, float]]]]:
-    """Wall time, and per process its (RSS, CPU) first seen in each simulated day."""
+              ) -> tuple[float, dict[str, dict[int, tuple[float, float]]],
+                         tuple[float, float, float]]:
+    """Wall time, per process its (RSS, CPU) first seen in each simulated day, and the phases
+    of the wall time."""
     names = (GRAPH_PROCESS,) if LAYOUTS[layout] else NODES
     log = out / 'logs' / f'{names[0]}.log'   # the one that holds the replayer
+    started = time.time()   # the log's clock, for the phases
     t0 = time.perf_counter()
     process = subprocess.Popen([exe, 'run', *common, *LAYOUTS[layout], '--out', str(out)],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -90,9 +110,10 @@ def run_graph(exe: str, common: list[str], out: Path, layout: str
                 by_day[name][day] = now
         time.sleep(0.05)
     wall = time.perf_counter() - t0
+    ended = time.time()
     if process.returncode != 0:
         raise SystemExit(f'run failed ({process.returncode}); see {out}/logs')
-    return wall, by_day
+    return wall, by_day, phases(log.read_text(errors='replace'), started, ended)
 
 
 def main() -> None:
@@ -112,7 +133,7 @@ def main() -> None:
               str(args.horizon), '--no-figures']
     sims: list[float] = []
     walls: dict[str, list[float]] = {layout: [] for layout in args.layouts}
-    samples, agree, bags = {}, {layout: True for layout in args.layouts}, {}
+    samples, agree, bags, split = {}, {layout: True for layout in args.layouts}, {}, {}
     for round_ in range(args.rounds):
         with tempfile.TemporaryDirectory() as tmp:
             print(f'round {round_ + 1} of {args.rounds}, in-process: {args.controller}'
@@ -126,7 +147,7 @@ def main() -> None:
             for layout in args.layouts:
                 print(f'graph ({layout}) ...', file=sys.stderr)
                 out = Path(tmp) / layout
-                wall, samples[layout] = run_graph(exe, common, out, layout)
+                wall, samples[layout], split[layout] = run_graph(exe, common, out, layout)
                 walls[layout].append(wall)
                 b = Trajectory.read_csv(out / 'trajectory.csv')
                 agree[layout] &= len(a) == len(b) and float(np.abs(a.y - b.y).max()) < 1e-9
@@ -163,6 +184,14 @@ def main() -> None:
               f'{float(np.median(ratios)):.2f} | {", ".join(f"{r:.2f}" for r in ratios)} | '
               f'{bags[layout]:.1f} | '
               f'{"agrees (max |y difference| < 1e-9)" if agree[layout] else "DIFFERS"} |')
+
+    print()
+    print('| layout (last round) | start-up [s] | stepping [s] | stepping per step [ms] | '
+          'after the season [s] |')
+    print('|---|---:|---:|---:|---:|')
+    for layout, (start_up, stepping, after) in split.items():
+        print(f'| {layout} | {start_up:.2f} | {stepping:.2f} | {1e3 * stepping / a.steps:.2f} | '
+              f'{after:.2f} |')
 
 
 if __name__ == '__main__':

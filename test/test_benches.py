@@ -86,7 +86,7 @@ def test_soak_bench_samples_every_process_of_both_layouts_and_compares_the_loops
     assert result.returncode == 0, result.stderr
     cells = [[c.strip() for c in line.strip('|').split('|')]
              for line in result.stdout.splitlines() if line.startswith('| ')]
-    processes = [c[:2] for c in cells if c[0] in ('processes', 'single-process')]
+    processes = [c[:2] for c in cells if c[0] in LAYOUT_NAMES and len(c) == 7]
     assert processes == [['processes', 'weather_replayer'], ['processes', 'plant_sim'],
                          ['processes', 'nmpc_controller'], ['processes', 'metrics_recorder'],
                          ['single-process', 'greenhouse_graph']]
@@ -101,6 +101,16 @@ def test_soak_bench_samples_every_process_of_both_layouts_and_compares_the_loops
         rounds = [float(r) for r in loops[layout][4].split(', ')]
         assert len(rounds) == 2 and abs(sum(rounds) / 2 - float(loops[layout][3])) <= 0.011
         assert loops[layout][6].startswith('agrees'), loops[layout]
+    # Where the last round's wall time went, from the replayer's log stamps: 3 days, 288 steps.
+    split = {c[0]: [float(v) for v in c[1:]] for c in cells if c[0] in LAYOUT_NAMES and
+             len(c) == 5}
+    assert list(split) == LAYOUT_NAMES
+    for start_up, stepping, per_step, after in split.values():
+        assert start_up > 0 and stepping > 0 and after > 0
+        assert abs(per_step - 1e3 * stepping / 288) <= 0.005 + 0.005 * 1e3 / 288   # rounding
+
+
+LAYOUT_NAMES = ['processes', 'single-process']
 
 
 def test_the_soak_bench_counts_a_node_that_exited_as_ended_not_as_an_error():
