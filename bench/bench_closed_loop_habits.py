@@ -1,7 +1,7 @@
 """What each controller of a Table 5 run does by day and by night: mean inputs and climate.
 
 Usage: python bench/bench_closed_loop_habits.py [--results results/table5] [--days 10]
-       [--scenario synthetic-40 season-40 ...] [--rows mpc24 gru24 ...] [--humid]
+       [--scenario synthetic-40 season-40 ...] [--rows mpc24 gru24 ...] [--humid] [--gap]
 Reads OUT/<scenario>/<row>/trajectory.csv of `greenhouse-ros bench table` (nothing is rerun)
 and prints, per scenario, one markdown row per controller and period (day: d_rad >= 10 W m-2)
 over the first --days: mean ventilation [mm s-1], heating [W m-2], CO2 supply [mg m-2 s-1],
@@ -12,6 +12,11 @@ With --humid, a second table per scenario: the steps above the RH maximum (85 %)
 them fall at night, and the house's mean and lowest temperature over those night steps (a
 house held just under the night's Tmax on a humid night is venting humid air in: README,
 "Back-off").
+With --gap, a third table per scenario, over the whole run (not --days): each controller's EPI
+less MPC24's, in Hfl m-2, split into what its crop is worth more or less (final dry weight)
+and what it pays more or less for heat and CO2 at night, by a dim day (radiation below
+DIM_DAY, 100 W m-2) and by a bright one; the parts sum to the difference. Where a neural
+MPC's loss lies, in money: heat for RH on humid nights, CO2 in dim light, a smaller crop.
 """
 
 from __future__ import annotations
@@ -20,12 +25,18 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from greenhouse_ros.closed_loop import Trajectory
 from greenhouse_ros.control import OutputBounds
+from greenhouse_ros.scores import metrics
 from greenhouse_ros.weather import NIGHT_RADIATION
 
 DEFAULT_ROWS = ('oracle', 'mpc24', 'rule', 'gru6', 'gru24', 'lstm6', 'lstm24')
+DIM_DAY = 100.0
+"""Outdoor radiation [W m-2] below which a day step counts as dim in the --gap table."""
+GAP_COLUMNS = ('crop', 'heat at night', 'heat, dim day', 'heat, bright day', 'CO2 at night',
+               'CO2, dim day', 'CO2, bright day')
 COLUMNS = ('ventilation [mm s-1]', 'heating [W m-2]', 'CO2 supply [mg m-2 s-1]',
            'temperature [°C]', 'CO2 [ppm]', 'RH [%]')
 
@@ -66,6 +77,39 @@ def humid_table(results: Path, scenario: str, rows: list[str], days: float) -> s
     return '\n'.join(lines)
 
 
+def epi_parts(trajectory: Trajectory) -> NDArray[np.float64]:
+    """The EPI [Hfl m-2] of a run as GAP_COLUMNS' parts (less the constant C_PRI1): the crop's
+    worth, then heat's and CO2's cost (negative) by period. They sum to its EPI - C_PRI1."""
+    u = np.nan_to_num(trajectory.u[:trajectory.steps])
+    rad = trajectory.d[:trajectory.steps, 0]
+    night = rad < NIGHT_RADIATION
+    periods = (night, ~night & (rad < DIM_DAY), ~night & (rad >= DIM_DAY))
+    h = trajectory.step_s
+    crop = metrics.C_PRI2 * float(trajectory.y[-1, 0]) * 1e-3
+    heat = [-h * metrics.C_HEAT * float(u[mask, 2].sum()) for mask in periods]
+    co2 = [-h * metrics.C_CO2 * 1e-6 * float(u[mask, 0].sum()) for mask in periods]
+    return np.array([crop, *heat, *co2])
+
+
+def gap_table(results: Path, scenario: str, rows: list[str], reference: str = 'mpc24') -> str:
+    path = results / scenario / reference / 'trajectory.csv'
+    if not path.is_file():
+        return f'`{scenario}`: no {reference} row to compare with'
+    base = epi_parts(Trajectory.read_csv(path))
+    lines = [f"`{scenario}`, whole run, EPI less {reference}'s by where it is earned or paid "
+             '[Hfl m-2]:', '',
+             '| controller | EPI difference | ' + ' | '.join(GAP_COLUMNS) + ' |',
+             '|---|---:|' + '---:|' * len(GAP_COLUMNS)]
+    for row in rows:
+        path = results / scenario / row / 'trajectory.csv'
+        if row == reference or not path.is_file():
+            continue
+        parts = epi_parts(Trajectory.read_csv(path)) - base
+        lines.append(f'| {row} | {parts.sum():+.4f} | '
+                     + ' | '.join(f'{v:+.4f}' for v in parts) + ' |')
+    return '\n'.join(lines)
+
+
 def table(results: Path, scenario: str, rows: list[str], days: float) -> str:
     lines = [f'`{scenario}`, first {days:g} days:', '',
              '| controller | period | ' + ' | '.join(COLUMNS) + ' |',
@@ -90,6 +134,9 @@ def main() -> None:
     parser.add_argument('--humid', action='store_true',
                         help='also the steps above the RH maximum, by night, and the '
                              'temperature then')
+    parser.add_argument('--gap', action='store_true',
+                        help="also each controller's EPI less MPC24's, split by where it is "
+                             'earned or paid')
     args = parser.parse_args()
     for scenario in args.scenario:
         if not (args.results / scenario).is_dir():
@@ -98,6 +145,8 @@ def main() -> None:
         print(table(args.results, scenario, args.rows, args.days) + '\n')
         if args.humid:
             print(humid_table(args.results, scenario, args.rows, args.days) + '\n')
+        if args.gap:
+            print(gap_table(args.results, scenario, args.rows) + '\n')
 
 
 if __name__ == '__main__':

@@ -216,6 +216,54 @@ def test_habits_bench_counts_the_humid_steps_by_night_and_their_temperature(tmp_
     assert '| gru24 | 3 | 2 | 14.70 | 14.50 |' in result.stdout
 
 
+def test_habits_bench_splits_the_epi_gap_by_where_it_is_earned_or_paid(tmp_path):
+    """--gap: a controller's EPI less MPC24's, as the crop's worth and each period's heat and
+    CO2 bills (night; day below and above 100 W m-2), summing to the scores' EPI difference."""
+    import numpy as np
+
+    from greenhouse_ros.closed_loop import Trajectory
+    from greenhouse_ros.scores import metrics, score
+    habits_bench = _bench_module('bench_closed_loop_habits')
+    n = 96   # one day: rows 30-39 dim (50 W m-2), 40-59 bright (300 W m-2), the rest night
+    d = np.zeros((n + 1, 4))
+    d[30:40, 0], d[40:60, 0] = 50.0, 300.0
+
+    def run(co2, heat, final_dw):
+        u = np.column_stack([np.full(n + 1, co2), np.ones(n + 1), np.full(n + 1, heat)])
+        u[-1] = np.nan
+        y = np.column_stack([np.linspace(50.0, final_dw, n + 1), np.full(n + 1, 800.0),
+                             np.full(n + 1, 15.0), np.full(n + 1, 80.0)])
+        return Trajectory(d=d, u=u, x=np.zeros((n + 1, 4)), y=y,
+                          solve_time_s=np.zeros(n + 1), iterations=np.zeros(n + 1, dtype=int),
+                          status=[''] * (n + 1), ok=np.ones(n + 1, dtype=bool),
+                          clamped=[''] * (n + 1))
+    mpc, gru = run(0.5, 20.0, 60.0), run(0.6, 30.0, 59.0)
+    parts = habits_bench.epi_parts(gru)
+    h = 900.0
+    assert parts[0] == pytest.approx(metrics.C_PRI2 * 59.0e-3)
+    assert parts[1] == pytest.approx(-h * metrics.C_HEAT * 30.0 * 66)     # 66 night steps
+    assert parts[2] == pytest.approx(-h * metrics.C_HEAT * 30.0 * 10)     # 10 dim ones
+    assert parts[6] == pytest.approx(-h * metrics.C_CO2 * 1e-6 * 0.6 * 20)   # 20 bright ones
+    assert parts.sum() == pytest.approx(score(gru).epi_hfl_m2 - metrics.C_PRI1)
+    for row, trajectory in (('mpc24', mpc), ('gru24', gru)):
+        folder = tmp_path / 'paper-week' / row
+        folder.mkdir(parents=True)
+        trajectory.write_csv(folder / 'trajectory.csv')
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_closed_loop_habits.py'),
+                             '--results', str(tmp_path), '--scenario', 'paper-week', '--gap'],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    rows = [line for line in result.stdout.splitlines() if line.startswith('| gru24 | ')
+            and line.count('|') == 10]
+    assert len(rows) == 1, result.stdout
+    total, *gaps = (float(v) for v in rows[0].strip('| ').split(' | ')[1:])
+    assert total == pytest.approx(score(gru).epi_hfl_m2 - score(mpc).epi_hfl_m2, abs=1e-4)
+    assert total == pytest.approx(sum(gaps), abs=5e-4)
+    assert gaps[0] == pytest.approx(-metrics.C_PRI2 * 1e-3, abs=1e-4)   # 1 g m-2 less crop
+    gap_rows = [line for line in result.stdout.splitlines() if line.count('|') == 10]
+    assert not [line for line in gap_rows if line.startswith('| mpc24 | ')]   # the reference
+
+
 def test_settings_bench_reads_margins_along_the_horizon():
     from dataclasses import replace
 
