@@ -207,10 +207,9 @@ def decode_diagnostic_array(buffer: bytes, topic: str = '/diagnostics') -> list[
     `encode_diagnostic_array`, either byte order; the header is skipped, not checked).
 
     The bag reader counts a run's health with it: mcap_ros2's decoder, built from the schema
-    text, took about three times as long a message, and a third of the time to read a bag
-    (`bench/bench_message_codec.py`).
-    Strings are read as Fast CDR and mcap_ros2 read them (length 0 or 1: empty; the last byte
-    of the length is the terminator and not looked at).
+    text, took about three times as long a message (`bench/bench_message_codec.py`), a
+    quarter of the time to read a bag. Strings are read as mcap_ros2 read them (length 0 or 1:
+    empty; the terminator, the string's last byte, is not checked).
 
     Raises:
         ContractError: naming `topic`, for bytes that end inside the message, a string that is
