@@ -85,9 +85,12 @@ def epi_parts(trajectory: Trajectory) -> NDArray[np.float64]:
     night = rad < NIGHT_RADIATION
     periods = (night, ~night & (rad < DIM_DAY), ~night & (rad >= DIM_DAY))
     h = trajectory.step_s
-    crop = metrics.C_PRI2 * float(trajectory.y[-1, 0]) * 1e-3
-    heat = [-h * metrics.C_HEAT * float(u[mask, 2].sum()) for mask in periods]
-    co2 = [-h * metrics.C_CO2 * 1e-6 * float(u[mask, 0].sum()) for mask in periods]
+
+    def part(dry_matter: float = 0.0, heat: float = 0.0, co2: float = 0.0) -> float:
+        return metrics.epi(dry_matter, heat, co2, h) - metrics.C_PRI1   # the scores' formula
+    crop = part(dry_matter=float(trajectory.y[-1, 0]))
+    heat = [part(heat=float(u[mask, 2].sum())) for mask in periods]
+    co2 = [part(co2=float(u[mask, 0].sum())) for mask in periods]
     return np.array([crop, *heat, *co2])
 
 

@@ -73,12 +73,19 @@ def decode(buffer: bytes, topic: str = 'message') -> tuple[list[Dimension], NDAr
     return _parse(buffer, topic)[:3]
 
 
-def _parse(buffer: bytes, topic: str) -> tuple[list[Dimension], NDArray[np.float64], int, int]:
-    """`decode`, and the byte at which the doubles begin."""
+def _encapsulation(buffer: bytes, topic: str) -> tuple[str, int]:
+    """(byte order, largest alignment) of a buffer's encapsulation; ContractError naming
+    `topic` for one that is not plain CDR or XCDR2."""
     kind = _ENCAPSULATIONS.get(bytes(buffer[:2]))
     if kind is None:
         raise ContractError(f'{topic}: CDR encapsulation {bytes(buffer[:4]).hex()!r} is not '
                             'plain CDR or XCDR2 (00 00, 00 01, 00 06 or 00 07)')
+    return kind
+
+
+def _parse(buffer: bytes, topic: str) -> tuple[list[Dimension], NDArray[np.float64], int, int]:
+    """`decode`, and the byte at which the doubles begin."""
+    kind = _encapsulation(buffer, topic)
     endian, largest = kind
     body = memoryview(buffer)[4:]
     u32 = struct.Struct(endian + 'I')
@@ -215,10 +222,7 @@ def decode_diagnostic_array(buffer: bytes, topic: str = '/diagnostics') -> list[
         ContractError: naming `topic`, for bytes that end inside the message, a string that is
             not UTF-8, or an encapsulation that is not plain CDR.
     """
-    kind = _ENCAPSULATIONS.get(bytes(buffer[:2]))
-    if kind is None:
-        raise ContractError(f'{topic}: CDR encapsulation {bytes(buffer[:4]).hex()!r} is not '
-                            'plain CDR or XCDR2 (00 00, 00 01, 00 06 or 00 07)')
+    kind = _encapsulation(buffer, topic)
     body = bytes(buffer[4:])   # (every field here aligns to 4 at most: both kinds alike)
     u32 = struct.Struct(kind[0] + 'I')
     at = 0
