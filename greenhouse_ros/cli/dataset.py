@@ -49,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'responses (default 0: none)')
     parser.add_argument('--step-horizon', type=int, default=None,
                         help='steps of 900 s each step-response branch runs (default 24)')
+    parser.add_argument('--step-night-responses', type=int, default=None, metavar='K',
+                        help='with --step-responses: K more branches per episode that start '
+                             'at night, where ventilation and heat answer with humidity '
+                             '(default 0)')
     parser.add_argument('--no-variation', action='store_true', default=None,
                         help='SPEC bounds and initial state for every episode, no input noise')
     parser.add_argument('--limit', type=int, default=0,
@@ -100,11 +104,13 @@ def _generate(args: argparse.Namespace, plan: DatasetPlan, scenarios: list[Scena
                   f'steps, {done.cpu_s[policy]:.0f} CPU s)' for policy in sorted(done.steps)))
     if plan.step_responses:
         config = StepResponseConfig(count=plan.step_responses, horizon=plan.step_horizon,
-                                    seed=plan.seed)
+                                    seed=plan.seed, night_count=plan.step_night_responses)
         with tqdm(total=len(scenarios), unit='episode', desc='step responses', file=sys.stderr,
                   mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:
             branches = generate_step_responses(args.out, config, executor=executor,
                                                progress=lambda episode_id: bar.update(1))
-        print(f'step responses: {len(branches)} episodes got {plan.step_responses} branches '
-              f'of {plan.step_horizon} steps each')
+        night = (f' and {plan.step_night_responses} from night rows'
+                 if plan.step_night_responses else '')
+        print(f'step responses: {len(branches)} episodes got {plan.step_responses} branches'
+              f'{night} of {plan.step_horizon} steps each')
     return 0

@@ -480,20 +480,28 @@ class StepResponseConfig:
     first_row: int = 30
     """No branch starts before this row, so that a window of up to 30 steps precedes it."""
     seed: int = 0
+    night_count: int = 0
+    """Branches per episode beside `count` that start at night (radiation below
+    NIGHT_RADIATION at t0), drawn after those, which stay as they were without them: where
+    ventilation answers with outdoor humidity and heat with RH, the night answers the networks
+    got wrong (MODEL_CARD). The plain draw has them in proportion: half the rows are nights, a
+    sixth of its branches step ventilation at night."""
 
     def __post_init__(self) -> None:
         require(self.count >= 1, 'count', self.count, '>= 1')
+        require(self.night_count >= 0, 'night_count', self.night_count, '>= 0')
         require(self.horizon >= 1, 'horizon', self.horizon, '>= 1')
         require(0 < self.size[0] <= self.size[1] <= 1, 'size', self.size,
                 '0 < low <= high <= 1')
 
 
 def step_responses(episode: Episode, config: StepResponseConfig, seed: int) -> StepResponses:
-    """Draw and simulate `config.count` branches of `episode` (the plant state at a row is the
-    one its outputs determine). Each steps one random input up or down by a random amount,
-    held for a random 1..H steps from t0, within the actuator range (the other way where the
-    range leaves less than half the room); the night CO2 rule of the MPC does not apply: this
-    is the plant's response, which a model must know everywhere."""
+    """Draw and simulate `config.count` branches of `episode`, and `config.night_count` more
+    from night rows (the plant state at a row is the one its outputs determine). Each steps
+    one random input up or down by a random amount, held for a random 1..H steps from t0,
+    within the actuator range (the other way where the range leaves less than half the room);
+    the night CO2 rule of the MPC does not apply: this is the plant's response, which a model
+    must know everywhere."""
     rng = np.random.default_rng(seed)
     h, k = config.horizon, config.count
     last = len(episode.y) - h - 1   # a branch's rows end at t0 + h <= T - 1
@@ -504,6 +512,21 @@ def step_responses(episode: Episode, config: StepResponseConfig, seed: int) -> S
     which = rng.integers(0, 3, k)
     size = rng.uniform(*config.size, k) * ACTUATOR_MAX[which] * rng.choice([-1.0, 1.0], k)
     held = rng.integers(1, h + 1, k)
+    if config.night_count:
+        # Drawn after the others from the same generator: those stay what they were.
+        rows_at_night = config.first_row + np.flatnonzero(
+            episode.d[config.first_row:last + 1, 0] < NIGHT_RADIATION)
+        if not len(rows_at_night):
+            raise ConfigError(f'night_count={config.night_count}: the episode has no night '
+                              f'row between {config.first_row} and {last}')
+        n = config.night_count
+        night_which = rng.integers(0, 3, n)
+        start = np.concatenate([start, rng.choice(rows_at_night, n)])
+        which = np.concatenate([which, night_which])
+        size = np.concatenate([size, rng.uniform(*config.size, n) * ACTUATOR_MAX[night_which]
+                               * rng.choice([-1.0, 1.0], n)])
+        held = np.concatenate([held, rng.integers(1, h + 1, n)])
+        k += n
     rows = start[:, None] + np.arange(h)[None, :]
     base_u, d = episode.u[rows], episode.d[rows]                   # (K, H, 3), (K, H, 4)
     on = np.arange(h)[None, :] < held[:, None]
@@ -556,7 +579,9 @@ def generate_step_responses(folder: str | Path, config: StepResponseConfig = Ste
     settings = folder / 'step_responses.json'
     planned = asdict(config)
     if settings.exists():
-        if json.loads(settings.read_text()) != json.loads(json.dumps(planned)):
+        # Settings files written before night_count existed had none: zero.
+        if {'night_count': 0, **json.loads(settings.read_text())} != \
+                json.loads(json.dumps(planned)):
             raise ConfigError(f'{settings}: step responses with other settings are already '
                               'there; choose the same settings or another dataset')
     else:

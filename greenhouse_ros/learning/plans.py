@@ -35,6 +35,7 @@ class DatasetPlan:
     policy_checkpoint: str = ''
     step_responses: int = 0
     step_horizon: int = 24
+    step_night_responses: int = 0
     no_variation: bool = False
     name: str = ''
     description: str = ''
@@ -45,6 +46,11 @@ class DatasetPlan:
         require(self.days > 0, 'days', self.days, '> 0')
         require(self.excitation >= 0, 'excitation', self.excitation, '>= 0')
         require(self.step_responses >= 0, 'step_responses', self.step_responses, '>= 0')
+        require(self.step_night_responses >= 0, 'step_night_responses',
+                self.step_night_responses, '>= 0')
+        if self.step_night_responses and not self.step_responses:
+            raise ConfigError(f'step_night_responses={self.step_night_responses}: only beside '
+                              'step_responses (the branches from any row)')
 
     def scenarios(self) -> list[Scenario]:
         return plan_scenarios(list(self.weather), days=self.days, seed=self.seed,

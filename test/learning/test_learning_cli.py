@@ -31,6 +31,32 @@ def tiny_dataset(tmp_path_factory):
     return out
 
 
+def test_night_step_responses_are_a_setting_of_the_dataset(tiny_dataset, tmp_path):
+    copy = tmp_path / 'copy'
+    (copy / 'episodes').mkdir(parents=True)
+    shutil.copy(tiny_dataset / 'manifest.json', copy)
+    for episode in (tiny_dataset / 'episodes').glob('*.npz'):
+        if not episode.name.endswith('.steps.npz'):
+            shutil.copy(episode, copy / 'episodes')
+    options = ('dataset', '--weather', 'synthetic', '--days', '0.5', '--limit', '4', '--out',
+               str(copy), '--step-responses', '6', '--step-horizon', '4')
+    # A settings file from before the option means none at night: the same settings.
+    (copy / 'step_responses.json').write_text(json.dumps(
+        {'count': 6, 'horizon': 4, 'size': [0.05, 0.3], 'first_row': 30, 'seed': 0}))
+    assert 'got 6 branches of 4 steps' in run(*options).stdout
+    refused = subprocess.run([EXE, *options, '--step-night-responses', '5'],
+                             capture_output=True, text=True, timeout=600)
+    assert refused.returncode != 0 and 'other settings are already there' in refused.stderr
+    for path in [copy / 'step_responses.json', *(copy / 'episodes').glob('*.steps.npz')]:
+        path.unlink()
+    result = run(*options, '--step-night-responses', '5')
+    assert 'got 6 branches and 5 from night rows of 4 steps each' in result.stdout
+    assert json.loads((copy / 'step_responses.json').read_text())['night_count'] == 5
+    lone = subprocess.run([EXE, *options[:-4], '--step-night-responses', '5'],
+                          capture_output=True, text=True, timeout=600)
+    assert 'step_night_responses=5: only beside step_responses' in lone.stderr
+
+
 def test_train_writes_a_checkpoint_and_reports_against_persistence(tiny_dataset, tmp_path):
     out = tmp_path / 'gru4'
     result = run('train', '--data', str(tiny_dataset), '--arch', 'gru', '--window', '4',

@@ -54,6 +54,27 @@ def test_step_responses_replay_the_episode_and_step_one_input_within_the_range(e
         np.testing.assert_allclose(same.y[b], episode.y[t0:t0 + 9], rtol=1e-9, atol=1e-9)
 
 
+def test_night_branches_start_at_night_and_leave_the_others_as_they_were(episode):
+    from greenhouse_ros.weather import NIGHT_RADIATION
+    config = StepResponseConfig(count=30, horizon=8, first_row=4)
+    plain = step_responses(episode, config, seed=7)
+    both = step_responses(episode, replace(config, night_count=50), seed=7)
+    # The first branches are the ones drawn without night_count, bit for bit.
+    for field in ('start', 'u', 'y', 'input'):
+        np.testing.assert_array_equal(getattr(both, field)[:len(plain)], getattr(plain, field))
+    night = both.start[len(plain):]
+    assert 45 <= len(night) <= 50   # a few dropped where the plant clamped a state
+    assert np.all(episode.d[night, 0] < NIGHT_RADIATION)
+    assert set(both.input[len(plain):].tolist()) == {0, 1, 2}
+    # Half the episode's rows are nights, so the plain draw is no night-only sample.
+    assert np.any(episode.d[plain.start, 0] >= NIGHT_RADIATION)
+    with pytest.raises(ConfigError, match='night_count=-1'):
+        StepResponseConfig(night_count=-1)
+    daylight = Episode(d=np.full((60, 4), 300.0), u=episode.u[:60], y=episode.y[:60])
+    with pytest.raises(ConfigError, match='night_count=5: the episode has no night row'):
+        step_responses(daylight, replace(config, night_count=5), seed=0)
+
+
 def test_torch_rollout_is_the_mpcs_rollout_computed_by_hand(episode):
     predictor = tiny_predictor(episode)
     features = episode.features()
