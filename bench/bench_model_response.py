@@ -1,6 +1,7 @@
 """How the networks answer a change of input, against the van Henten model they stand in for.
 
 Usage: python bench/bench_model_response.py [--checkpoint PATH ...] [--full]
+       [--seasons cold warm mild]
 Scores each model (default: the shipped GRU and LSTM) on the fixed input-response benchmark of
 `greenhouse_ros.learning.response` (24 van Henten MPC states: day and night, cold and warm,
 young and grown crop; a step in each input; the change of every output after 3 h and 6 h), and
@@ -9,7 +10,9 @@ economic MPC sums dry weight over its horizon, so the dry-weight columns are wha
 saves for: growth from CO2 by day, and the loss (respiration) from heating at night. The last
 columns put what each input's step is worth to the MPC's objective (q_y times the summed
 dry-weight response over 6 h) against that step's own cost: where the model's value errs by more
-than 1, the optimiser buys or refuses the input for growth that is not there.
+than 1, the optimiser buys or refuses the input for growth that is not there. `--seasons` picks
+the stretches (default cold and warm, the gates' benchmark; `mild` adds mid-October's humid
+nights at the RH bound and its dim days, 12 states more).
 """
 
 import argparse
@@ -17,7 +20,8 @@ import argparse
 from greenhouse_ros.learning.checkpoints import load_checkpoint, Predictor
 from greenhouse_ros.learning.default_models import load_default
 from greenhouse_ros.learning.neural_prediction import NeuralPrediction
-from greenhouse_ros.learning.response import response_report, ResponseReport
+from greenhouse_ros.learning.response import (EXTRA_SEASONS, response_report, ResponseReport,
+                                              SEASONS)
 
 
 PERIODS = ('day', 'night')
@@ -42,11 +46,16 @@ def main() -> None:
     parser.add_argument('--checkpoint', nargs='*', default=[],
                         help='checkpoints to score (default: the shipped GRU and LSTM)')
     parser.add_argument('--full', action='store_true', help="every model's whole table")
+    parser.add_argument('--seasons', nargs='+', choices=SEASONS + EXTRA_SEASONS,
+                        default=list(SEASONS), help='stretches of the benchmark states '
+                        '(default: cold warm)')
     args = parser.parse_args()
     models: dict[str, Predictor] = ({name: load_default(name) for name in ('gru', 'lstm')}
                                     if not args.checkpoint else
                                     {path: load_checkpoint(path) for path in args.checkpoint})
-    reports = {name: response_report(NeuralPrediction(p), name) for name, p in models.items()}
+    reports = {name: response_report(NeuralPrediction(p), name, tuple(args.seasons))
+               for name, p in models.items()}
+    print(f'states: {", ".join(args.seasons)}\n')
     first = next(iter(reports.values()))
     keys = list(first.key_errors())
     print('| model | signs right | dw from CO2 by day, 3 h [g m-2] (van Henten) | dw from '

@@ -11,7 +11,8 @@ This module measures that response on a fixed benchmark:
   no training set uses (BENCHMARK_SEED), once with a young crop and once with a grown one, and
   takes three states by day and three by night from the third day: 24 states, each with its
   measured history (for windowed networks), the MPC's inputs over the next six hours (the
-  baseline) and the weather.
+  baseline) and the weather. A report may add a mild stretch (mid-October, EXTRA_SEASONS),
+  whose humid nights lie between the cold and the warm ones.
 - Steps: each input in turn is raised by INPUT_STEPS over the whole horizon, cut at the
   actuator maximum, or lowered where the baseline holds that maximum throughout (responses are
   then reported per unit of rise, i.e. with the sign turned).
@@ -42,6 +43,7 @@ from numpy.typing import NDArray
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import (EconomicMPC, History, MPCConfig, PredictionModel,
                                     VanHentenPrediction)
+from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.plant.plant import ACTUATOR_MAX, X0
 from greenhouse_ros.weather import NIGHT_RADIATION, synthetic_weather
 
@@ -60,12 +62,20 @@ BENCHMARK_SEED = 2026
 """Seed of the synthetic weather of the benchmark states; no dataset of the project uses it."""
 HISTORY_STEPS = 30
 """Measured history kept with each state: enough for windows up to 30 steps."""
-_SEASONS = {'cold': datetime(2014, 1, 13), 'warm': datetime(2014, 7, 13)}
+_SEASONS = {'cold': datetime(2014, 1, 13), 'warm': datetime(2014, 7, 13),
+            'mild': datetime(2014, 10, 13)}
 """First day of each stretch; the states are taken on its third day."""
+SEASONS = ('cold', 'warm')
+"""The stretches of the benchmark (its gates, the checkpoints' reports, the card's numbers)."""
+EXTRA_SEASONS = ('mild',)
+"""Stretches a report may add (`response_report(seasons=...)`): mild humid autumn nights,
+8-13 °C outdoors as most of Bleiswijk's autumn nights, between the benchmark's cold (2-4 °C)
+and warm (14-16 °C) ones; not part of the gates, whose numbers stay comparable."""
 _CROPS = {'young': X0[0], 'grown': 0.2}
 """Initial dry weight [kg m-2] of each run: 3.5 and 200 g m-2."""
 _START_HOURS = {('cold', False): (9.0, 10.5, 12.0), ('cold', True): (18.0, 20.0, 22.0),
-                ('warm', False): (6.0, 9.0, 12.0), ('warm', True): (21.0, 22.0, 23.0)}
+                ('warm', False): (6.0, 9.0, 12.0), ('warm', True): (21.0, 22.0, 23.0),
+                ('mild', False): (9.0, 10.5, 12.0), ('mild', True): (19.0, 21.0, 23.0)}
 """UTC hours of the day and night states of each stretch (radiation checked below)."""
 
 
@@ -91,34 +101,43 @@ class BenchmarkState:
     d: NDArray[np.float64]
 
 
-@functools.lru_cache(maxsize=1)
-def benchmark_states() -> tuple[BenchmarkState, ...]:
-    """The 24 fixed benchmark states (about 20 s of van Henten MPC the first time per process)."""
+def benchmark_states(seasons: tuple[str, ...] = SEASONS) -> tuple[BenchmarkState, ...]:
+    """The fixed benchmark states, 12 per stretch of `seasons` in that order (24 by default;
+    about 10 s of van Henten MPC a stretch the first time per process)."""
+    unknown = [s for s in seasons if s not in _SEASONS]
+    if unknown or not seasons or len(set(seasons)) != len(seasons):
+        raise ConfigError(f'seasons={list(seasons)!r}: each once, of {list(_SEASONS)}')
+    return tuple(state for season in seasons for state in _stretch_states(season))
+
+
+@functools.lru_cache(maxsize=len(_SEASONS))
+def _stretch_states(season: str) -> tuple[BenchmarkState, ...]:
+    """One stretch's 12 states: day and night, young and grown crop."""
     horizon = max(RESPONSE_HORIZONS)
+    first_day = _SEASONS[season]
+    weather = synthetic_weather(start=first_day, days=3.5, seed=BENCHMARK_SEED)
     states = []
-    for season, first_day in _SEASONS.items():
-        weather = synthetic_weather(start=first_day, days=3.5, seed=BENCHMARK_SEED)
-        for crop, dry_weight in _CROPS.items():
-            x0 = X0.copy()
-            x0[0] = dry_weight
-            mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=24))
-            trajectory = run_closed_loop(mpc, weather, x0=x0)
-            u = trajectory.u
-            for night in (False, True):
-                for hour in _START_HOURS[(season, night)]:
-                    k = int(round((48 + hour) * 4))
-                    is_night = bool(trajectory.d[k, 0] < NIGHT_RADIATION)
-                    if is_night != night:   # the weather generator's sun says otherwise
-                        raise AssertionError(f'{season} {hour:g} h: radiation '
-                                             f'{trajectory.d[k, 0]:.1f} W m-2, night={night}')
-                    history = History(y=trajectory.y[k - HISTORY_STEPS + 1:k + 1],
-                                      u=u[k - HISTORY_STEPS:k],
-                                      d=trajectory.d[k - HISTORY_STEPS + 1:k + 1])
-                    clock = first_day + timedelta(hours=48 + hour)
-                    states.append(BenchmarkState(
-                        label=f'{season} {crop} {"night" if night else "day"} {clock:%H:%M}',
-                        season=season, crop=crop, night=night, history=history,
-                        u=u[k:k + horizon].copy(), d=trajectory.d[k:k + horizon].copy()))
+    for crop, dry_weight in _CROPS.items():
+        x0 = X0.copy()
+        x0[0] = dry_weight
+        mpc = EconomicMPC(VanHentenPrediction(), MPCConfig(horizon=24))
+        trajectory = run_closed_loop(mpc, weather, x0=x0)
+        u = trajectory.u
+        for night in (False, True):
+            for hour in _START_HOURS[(season, night)]:
+                k = int(round((48 + hour) * 4))
+                is_night = bool(trajectory.d[k, 0] < NIGHT_RADIATION)
+                if is_night != night:   # the weather generator's sun says otherwise
+                    raise AssertionError(f'{season} {hour:g} h: radiation '
+                                         f'{trajectory.d[k, 0]:.1f} W m-2, night={night}')
+                history = History(y=trajectory.y[k - HISTORY_STEPS + 1:k + 1],
+                                  u=u[k - HISTORY_STEPS:k],
+                                  d=trajectory.d[k - HISTORY_STEPS + 1:k + 1])
+                clock = first_day + timedelta(hours=48 + hour)
+                states.append(BenchmarkState(
+                    label=f'{season} {crop} {"night" if night else "day"} {clock:%H:%M}',
+                    season=season, crop=crop, night=night, history=history,
+                    u=u[k:k + horizon].copy(), d=trajectory.d[k:k + horizon].copy()))
     return tuple(states)
 
 
@@ -340,16 +359,18 @@ class ResponseReport:
         return '\n'.join(lines)
 
 
-@functools.lru_cache(maxsize=1)
-def van_henten_responses() -> NDArray[np.float64]:
-    """The truth: van Henten's own responses on the benchmark states."""
-    return responses(VanHentenPrediction())
+@functools.lru_cache(maxsize=2)
+def van_henten_responses(seasons: tuple[str, ...] = SEASONS) -> NDArray[np.float64]:
+    """The truth: van Henten's own responses on the benchmark states of `seasons`."""
+    return responses(VanHentenPrediction(), benchmark_states(seasons))
 
 
-def response_report(model: PredictionModel, name: str = '') -> ResponseReport:
-    """Score `model`'s responses against van Henten's on the benchmark states."""
-    states = benchmark_states()
-    return ResponseReport(model=name or model.name, true_trajectories=van_henten_responses(),
+def response_report(model: PredictionModel, name: str = '',
+                    seasons: tuple[str, ...] = SEASONS) -> ResponseReport:
+    """Score `model`'s responses against van Henten's on the benchmark states of `seasons`."""
+    states = benchmark_states(seasons)
+    return ResponseReport(model=name or model.name,
+                          true_trajectories=van_henten_responses(seasons),
                           predicted_trajectories=responses(model, states),
                           night=np.array([s.night for s in states]),
                           labels=tuple(s.label for s in states),

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from greenhouse_ros.control import VanHentenPrediction
+from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.response import (ABS_TOLERANCE, benchmark_states, INPUT_STEPS,
                                               RESPONSE_HORIZONS, response_report,
                                               stepped_inputs)
@@ -27,6 +28,30 @@ def test_benchmark_states_cover_day_and_night_cold_and_warm_young_and_grown():
     outdoor = {season: np.mean([s.d[:, 2].mean() for s in states if s.season == season])
                for season in ('cold', 'warm')}
     assert outdoor['cold'] + 5.0 < outdoor['warm']
+
+
+def test_the_mild_stretch_has_humid_nights_where_ventilation_raises_rh():
+    states = benchmark_states(('mild',))
+    assert len(states) == 12 and {s.season for s in states} == {'mild'}
+    default = benchmark_states()
+    nights = {season: [s.d[0, 2] for s in default + states if s.night and s.season == season]
+              for season in ('cold', 'mild', 'warm')}
+    assert max(nights['cold']) < min(nights['mild']) <= max(nights['mild']) < min(nights['warm'])
+    # Outdoor air nearly as humid as the greenhouse's at its RH bound: the van Henten plant
+    # answers more ventilation with more RH there (cooler air, hardly drier), unlike on
+    # cold nights, where ventilation dries.
+    report = response_report(VanHentenPrediction(), seasons=('cold', 'mild'))
+    mild = [i for i, s in enumerate(benchmark_states(('cold', 'mild'))) if s.season == 'mild']
+    assert report.labels[mild[0]].startswith('mild') and len(report.labels) == 24
+    vent, rh = 1, 3
+    at_night = [i for i in mild if report.night[i]]
+    assert np.all(report.true[at_night, vent, 0, rh] > ABS_TOLERANCE[rh])
+    cold_nights = [i for i in range(12) if report.night[i]]
+    assert np.all(report.true[cold_nights, vent, 0, rh] < 0)
+    with pytest.raises(ConfigError, match=r"seasons=\['spring'\]: each once"):
+        benchmark_states(('spring',))
+    with pytest.raises(ConfigError, match='each once'):
+        benchmark_states(('mild', 'mild'))
 
 
 def test_a_step_is_lowered_where_the_input_sits_at_its_maximum():
