@@ -21,7 +21,8 @@ from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, jacobia
                                                       RolloutConfig, train_rollout)
 from greenhouse_ros.learning.train import (evaluate, evaluate_growth_by_stage, fold_split,
                                            growth_by_stage_markdown, rollout_rmse, train,
-                                           TrainConfig, with_relative_dry_weight)
+                                           TrainConfig, with_relative_dry_weight,
+                                           with_vapour_head)
 
 UNITS = ('g m-2', 'ppm', '°C', '%')
 
@@ -55,6 +56,11 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--dry-weight-saturation', type=float, default=None, metavar='G_M2',
                         help='with --dry-weight-relative and --init: the crop factor saturates '
                              'at this dry weight [g m-2] as a canopy closes (default: linear)')
+    parser.add_argument('--vapour-head', action='store_true',
+                        help="residual only: RH's change predicted as the air's vapour "
+                             "density's, RH from it and the predicted temperature by van "
+                             "Henten's output map; with --init, the checkpoint's network is "
+                             'given that head, its weights kept')
 
 
 def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
@@ -63,7 +69,8 @@ def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
     return preset(**overrides, max_train_windows=args.max_train_windows, seed=args.seed,
                   device=args.device, standardize_change=args.standardize_change,
                   output_weights=tuple(args.output_weights),
-                  dry_weight_relative=args.dry_weight_relative, **fixed)
+                  dry_weight_relative=args.dry_weight_relative,
+                  vapour_head=args.vapour_head, **fixed)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -224,6 +231,9 @@ def main(args: argparse.Namespace) -> int:
             predictor = with_relative_dry_weight(init, episodes, split.train,
                                                  saturation_g_m2=args.dry_weight_saturation)
             info['dry_weight_relative_from'] = str(args.init)
+        if args.vapour_head and predictor.architecture.vapour_head is None:
+            predictor = with_vapour_head(predictor)
+            info['vapour_head_from'] = str(args.init)
         info.update({k: init.info[k] for k in ('config', 'history') if k in init.info})
         info['init'] = {'checkpoint': str(args.init), 'data': init.info.get('data')}
         # The roll-out phases the checkpoint went through before this one, oldest first.

@@ -32,7 +32,7 @@ from torch import nn
 from greenhouse_ros.control.codegen import cache_base
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.learning.checkpoints import Predictor
-from greenhouse_ros.learning.networks import relative_dry_weight_change
+from greenhouse_ros.learning.networks import residual_output
 
 LIBRARY_SUFFIX = '.dylib' if sys.platform == 'darwin' else '.so'
 BUILD_OPTIONS = {'generate_jac': True, 'generate_adj1': False, 'generate_jac_adj1': False,
@@ -122,8 +122,7 @@ class PhysicalWindowModule(nn.Module):
         if a.residual:
             if a.change_scale is not None:
                 out = out * self._w('change_scale')
-            last = x[:, list(a.y_columns), -1]
-            out = relative_dry_weight_change(out, last, a) + last
+            out = residual_output(out, x[:, list(a.y_columns), -1], a)
         return out * self._w('target_span') + self._w('target_low')
 
     def _w(self, key: str) -> torch.Tensor:
@@ -167,7 +166,7 @@ def fingerprint(predictor: Predictor) -> str:
         'features': predictor.feature_scaler.as_dict(),
         'targets': predictor.target_scaler.as_dict(),
         'torch': torch.__version__, 'l4casadi': getattr(l4casadi, '__version__', '2.0.0'),
-        'build': BUILD_OPTIONS, 'module': 'functional/2',
+        'build': BUILD_OPTIONS, 'module': 'functional/3',   # PhysicalWindowModule's code
     }, sort_keys=True).encode())
     return digest.hexdigest()[:16]
 

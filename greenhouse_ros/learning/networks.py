@@ -9,11 +9,19 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 import math
+from typing import Any
 
 import torch
 from torch import nn
 
 from greenhouse_ros.errors import require
+from greenhouse_ros.plant.van_henten import Ops, rh_per_vapour_density
+
+TORCH = Ops(exp=torch.exp, stack=lambda parts: torch.stack(list(parts)))
+VAPOUR_REFERENCE_C = 15.0
+"""Temperature [°C] at which Architecture.vapour_head's raw RH output is RH's change: there a
+network converted to the head predicts as before (its weights kept) while it holds the
+temperature."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +65,14 @@ class Architecture:
     Henten's photosynthesis grows with the canopy, 1 - exp(-c_pl,d dry weight), which closes
     at a few tens of g m-2; a factor linear in dry weight multiplies a grown crop's error by
     ten. s is the reference weight over the saturation weight. None: linear."""
+    vapour_head: tuple[float, float, float, float] | None = None
+    """Residual networks only: (temperature low, span [°C], RH low, span [%]) of the target
+    scaler, with which RH's change (output 3) is the change of the air's water vapour
+    density and RH(t+1) follows from it and the predicted temperature through van Henten's
+    output map (`rh_through_vapour`). Ventilation moves both: it cools the air, which raises
+    RH, and swaps its vapour for the outdoor air's, which lowers it only where that is
+    drier; on a humid mild night the sum is a rise, and a network that predicts RH directly
+    learns the data's usual answer (drying) there (MODEL_CARD). None: off (the paper's)."""
 
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
@@ -79,6 +95,13 @@ class Architecture:
             require(self.dry_weight_relative is not None and
                     0 < self.dry_weight_saturation < float('inf'), 'dry_weight_saturation',
                     self.dry_weight_saturation, 'a finite number > 0, with dry_weight_relative')
+        if self.vapour_head is not None:
+            require(self.residual and len(self.vapour_head) == 4
+                    and all(math.isfinite(v) for v in self.vapour_head)
+                    and self.vapour_head[1] > 0 and self.vapour_head[3] > 0,
+                    'vapour_head', self.vapour_head,
+                    'four finite numbers (temperature low, span > 0, RH low, span > 0), '
+                    'only with residual=True')
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -112,9 +135,36 @@ class RecurrentPredictor(nn.Module):
         if self.architecture.residual:   # inputs and targets share the y scaling
             if self._change_scale is not None:
                 out = out * self._change_scale.to(out)
-            last = x[:, -1, list(self.architecture.y_columns)]
-            out = relative_dry_weight_change(out, last, self.architecture) + last
+            out = residual_output(out, x[:, -1, list(self.architecture.y_columns)],
+                                  self.architecture)
         return out
+
+
+def residual_output(change: torch.Tensor, y_now: torch.Tensor, architecture: Architecture
+                    ) -> torch.Tensor:
+    """A residual network's scaled y(t+1) (batch, outputs) from its scaled change (after
+    change_scale) and the window's last y, through the heads the architecture has
+    (dry_weight_relative, vapour_head); the CasADi graph (casadi_network._forward) is the
+    same in its own symbols."""
+    out = relative_dry_weight_change(change, y_now, architecture) + y_now
+    if architecture.vapour_head is None:
+        return out
+    rh = rh_through_vapour(y_now[:, 2], y_now[:, 3], out[:, 2], change[:, 3],
+                           architecture.vapour_head, TORCH)
+    return torch.cat([out[:, :3], rh[:, None]], dim=1)
+
+
+def rh_through_vapour(temp_now: Any, rh_now: Any, temp_next: Any, change: Any,
+                      head: tuple[float, float, float, float], ops: Ops) -> Any:
+    """Architecture.vapour_head's RH(t+1), scaled, elementwise over a batch (torch or CasADi
+    by `ops`): the vapour density that RH and temperature now give, plus `change` (the raw
+    RH output, in scaled RH per VAPOUR_REFERENCE_C's vapour), seen at the predicted
+    temperature. temp_now, rh_now, temp_next: the scaled outputs."""
+    t_low, t_span, rh_low, rh_span = head
+    now_c, next_c = t_low + t_span * temp_now, t_low + t_span * temp_next
+    vapour = (rh_low + rh_span * rh_now) / rh_per_vapour_density(now_c, ops=ops)
+    vapour = vapour + change * rh_span / float(rh_per_vapour_density(VAPOUR_REFERENCE_C))
+    return (rh_per_vapour_density(next_c, ops=ops) * vapour - rh_low) / rh_span
 
 
 def relative_dry_weight_change(change: torch.Tensor, y_now: torch.Tensor,

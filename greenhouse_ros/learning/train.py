@@ -57,6 +57,8 @@ class TrainConfig:
     dry_weight_relative: bool = False
     """Residual networks: dry weight's change proportional to the crop
     (Architecture.dry_weight_relative, fitted on the training windows)."""
+    vapour_head: bool = False
+    """Residual networks: RH through the air's vapour density (Architecture.vapour_head)."""
 
     def __post_init__(self) -> None:
         require(self.epochs >= 1, 'epochs', self.epochs, '>= 1')
@@ -163,6 +165,25 @@ def dry_weight_relative(episodes: list[Episode], index: NDArray[np.int64], windo
     reference = float(np.std(change)) / max(float(np.std(change / dry_weight)), 1e-300)
     low, span = target_scaler.low[0], target_scaler.high[0] - target_scaler.low[0]
     return float(low / reference), float(span / reference)
+
+
+def vapour_head(target_scaler: MinMaxScaler) -> tuple[float, float, float, float]:
+    """Architecture.vapour_head for a target scaler: its temperature's and RH's low and span."""
+    low, span = target_scaler.low, target_scaler.high - target_scaler.low
+    return float(low[2]), float(span[2]), float(low[3]), float(span[3])
+
+
+def with_vapour_head(predictor: Predictor) -> Predictor:
+    """`predictor` with Architecture.vapour_head and its weights kept: at
+    networks.VAPOUR_REFERENCE_C and a held temperature it predicts as before; elsewhere its
+    RH now also answers the predicted temperature, which the fine-tuning that follows has to
+    take out of what it had learnt."""
+    a = predictor.architecture
+    require(a.residual, 'residual', a.residual, 'True for vapour_head')
+    require(a.vapour_head is None, 'vapour_head', a.vapour_head, 'None (not converted yet)')
+    model = RecurrentPredictor(replace(a, vapour_head=vapour_head(predictor.target_scaler)))
+    model.load_state_dict(predictor.model.state_dict())
+    return replace(predictor, model=model.eval())
 
 
 def with_relative_dry_weight(predictor: Predictor, episodes: list[Episode],
@@ -321,6 +342,10 @@ def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Archi
     if config.dry_weight_relative and architecture.dry_weight_relative is None:
         architecture = replace(architecture, dry_weight_relative=dry_weight_relative(
             episodes, train_index, architecture.window, target_scaler))
+    require(architecture.residual or not config.vapour_head, 'vapour_head',
+            config.vapour_head, 'False for a network that is not residual')
+    if config.vapour_head and architecture.vapour_head is None:
+        architecture = replace(architecture, vapour_head=vapour_head(target_scaler))
     device = _device(config.device)
 
     def tensors(idx: NDArray[np.int64]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -70,9 +70,16 @@ def output(x: Any, p: VanHentenParams = DEFAULT_PARAMS, ops: Ops = NUMPY) -> Any
     y1 = 1e3 * x1
     y2 = 1e6 * p.gas_constant * (x3 + p.kelvin_offset_co2) / (p.pressure * p.molar_mass_co2) * x2
     y3 = x3
-    y4 = (1e2 * p.gas_constant * (x3 + p.kelvin_offset_co2)
-          / (11 * ops.exp(p.rh_b * x3 / (x3 + p.rh_c))) * x4)
+    y4 = rh_per_vapour_density(x3, p, ops) * x4
     return ops.stack([y1, y2, y3, y4])
+
+
+def rh_per_vapour_density(temp_c: Any, p: VanHentenParams = DEFAULT_PARAMS,
+                          ops: Ops = NUMPY) -> Any:
+    """RH [%] per kg m-3 of water vapour in air at `temp_c` [°C]: SPEC §1's output map of
+    x4, the inverse of the saturation density (elementwise; any `ops` with an exp)."""
+    return (1e2 * p.gas_constant * (temp_c + p.kelvin_offset_co2)
+            / (11 * ops.exp(p.rh_b * temp_c / (temp_c + p.rh_c))))
 
 
 def state_from_output(y: Any, p: VanHentenParams = DEFAULT_PARAMS, ops: Ops = NUMPY) -> Any:
@@ -81,6 +88,5 @@ def state_from_output(y: Any, p: VanHentenParams = DEFAULT_PARAMS, ops: Ops = NU
     x3 = y3
     x1 = 1e-3 * y1
     x2 = y2 / (1e6 * p.gas_constant * (x3 + p.kelvin_offset_co2) / (p.pressure * p.molar_mass_co2))
-    x4 = y4 / (1e2 * p.gas_constant * (x3 + p.kelvin_offset_co2)
-               / (11 * ops.exp(p.rh_b * x3 / (x3 + p.rh_c))))
+    x4 = y4 / rh_per_vapour_density(x3, p, ops)
     return ops.stack([x1, x2, x3, x4])

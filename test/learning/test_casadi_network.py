@@ -1,5 +1,7 @@
 """The network in CasADi symbols is PyTorch's forward pass, for every cell and direction."""
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -10,25 +12,34 @@ from greenhouse_ros.errors import ConfigError
 from greenhouse_ros.learning.casadi_network import network_function
 from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.default_models import load_default
-from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
+from greenhouse_ros.learning.networks import (Architecture, RecurrentPredictor,
+                                              VAPOUR_REFERENCE_C)
 from greenhouse_ros.learning.neural_prediction import NeuralPrediction
 from greenhouse_ros.learning.scaling import MinMaxScaler
+from greenhouse_ros.plant.van_henten import output, state_from_output
+
+
+VAPOUR_HEAD = (5.0, 25.0, 40.0, 60.0)
+"""A vapour head's (temperature low, span [°C], RH low, span [%]): 5-30 °C, 40-100 %."""
 
 
 def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed: int
                      ) -> Predictor:
     """residual: False, True, 'scaled' (residual with a per-output change_scale),
-    'relative' (scaled, and dry weight's change proportional to the crop) or 'saturating'
-    (relative, the crop factor saturating)."""
+    'relative' (scaled, and dry weight's change proportional to the crop), 'saturating'
+    (relative, the crop factor saturating) or 'vapour' (scaled, RH through the vapour
+    density)."""
     torch.manual_seed(seed)
     relative = residual in ('relative', 'saturating')
-    change_scale = (0.3, 0.01, 2.0, 0.7) if residual == 'scaled' or relative else None
+    change_scale = (0.3, 0.01, 2.0, 0.7) if residual in ('scaled', 'vapour') or relative \
+        else None
     architecture = Architecture(arch=arch, window=5, layers=2, hidden=6, head=5,
                                 bidirectional=bidirectional, residual=bool(residual),
                                 change_scale=change_scale,
                                 dry_weight_relative=(0.2, 1.5) if relative else None,
                                 dry_weight_saturation=0.7 if residual == 'saturating'
-                                else None)
+                                else None,
+                                vapour_head=VAPOUR_HEAD if residual == 'vapour' else None)
     model = RecurrentPredictor(architecture)
     with torch.no_grad():   # weights well away from zero, so every gate matters
         for parameter in model.parameters():
@@ -43,7 +54,8 @@ def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed:
 
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
 @pytest.mark.parametrize('bidirectional', [False, True])
-@pytest.mark.parametrize('residual', [False, True, 'scaled', 'relative', 'saturating'])
+@pytest.mark.parametrize('residual', [False, True, 'scaled', 'relative', 'saturating',
+                                      'vapour'])
 def test_casadi_network_equals_pytorch_on_random_windows(arch, bidirectional, residual):
     predictor = random_predictor(arch, bidirectional, residual, seed=3)
     network = network_function(predictor)
@@ -55,7 +67,8 @@ def test_casadi_network_equals_pytorch_on_random_windows(arch, bidirectional, re
         scaled = torch.as_tensor(predictor.feature_scaler.transform(windows))
         expected = predictor.target_scaler.inverse(model(scaled).numpy())
     got = np.stack([np.asarray(network(w.T)).ravel() for w in windows])
-    assert np.max(np.abs(got - expected)) < 1e-6
+    # Relative where large: random weights take the vapour head's RH to thousands of %.
+    assert np.max(np.abs(got - expected) / np.maximum(1.0, np.abs(expected))) < 1e-6
     assert np.std(expected, axis=0).min() > 1e-3   # the windows do move the outputs
 
 
@@ -133,6 +146,51 @@ def test_a_relative_dry_weight_head_scales_the_change_with_the_crop():
         got, base = relative(x), plain(x)
     torch.testing.assert_close(got[:, 0] - last, (0.2 + 1.5 * last) * (base[:, 0] - last))
     torch.testing.assert_close(got[:, 1:], base[:, 1:])
+
+
+def test_a_vapour_head_holds_the_vapour_density_and_reads_rh_at_the_predicted_temperature():
+    """vapour_head: the raw RH output is the change of the air's vapour density (scaled RH
+    per vapour at VAPOUR_REFERENCE_C); RH(t+1) is van Henten's output map of that density at
+    the predicted temperature, so with no change of vapour a warmer next step is a drier one
+    by exactly the plant's factor, and at the reference temperature, held, the head is the
+    plain one."""
+    vapour = random_predictor('gru', True, 'vapour', seed=4).model.double().eval()
+    plain = RecurrentPredictor(Architecture(**{**vars(vapour.architecture),
+                                               'vapour_head': None})).double().eval()
+    plain.load_state_dict(vapour.state_dict())
+    x = torch.rand(16, 5, 11, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    t_low, t_span, rh_low, rh_span = VAPOUR_HEAD
+    with torch.no_grad():
+        got, base = vapour(x), plain(x)
+        torch.testing.assert_close(got[:, :3], base[:, :3])   # the other outputs untouched
+        # No change of vapour: the fc2 row of RH at zero.
+        vapour.fc2.weight[3].zero_()
+        vapour.fc2.bias[3].zero_()
+        held = vapour(x)
+    now = x[:, -1, 3:7].numpy()
+    to_physical = (lambda t, rh: (t_low + t_span * t, rh_low + rh_span * rh))
+    temp_now, rh_now = to_physical(now[:, 2], now[:, 3])
+    temp_next, _ = to_physical(held[:, 2].numpy(), 0.0)
+    state = state_from_output(np.stack([np.ones(16), np.full(16, 400.0), temp_now, rh_now]))
+    expected = output(np.stack([state[0], state[1], temp_next, state[3]]))[3]
+    np.testing.assert_allclose(rh_low + rh_span * held[:, 3].numpy(), expected, rtol=1e-12)
+    assert np.ptp(temp_next - temp_now) > 1.0   # temperatures that do move RH
+    # At the reference temperature, held there, the raw output is RH's change itself.
+    at_reference = x.clone()
+    at_reference[:, -1, 5] = (VAPOUR_REFERENCE_C - t_low) / t_span
+    frozen = RecurrentPredictor(replace(vapour.architecture, change_scale=(0.3, 0.01, 1e-12,
+                                                                           0.7))).double()
+    frozen.load_state_dict(random_predictor('gru', True, 'vapour', seed=4).model.state_dict())
+    plain_frozen = RecurrentPredictor(replace(frozen.architecture, vapour_head=None)).double()
+    plain_frozen.load_state_dict(frozen.state_dict())
+    with torch.no_grad():
+        torch.testing.assert_close(frozen.eval()(at_reference)[:, 3],
+                                   plain_frozen.eval()(at_reference)[:, 3], rtol=1e-9,
+                                   atol=1e-9)
+    with pytest.raises(ConfigError, match=r'vapour_head=\(1.0, 0.0, 2.0, 3.0\): four finite'):
+        Architecture(arch='gru', window=5, residual=True, vapour_head=(1.0, 0.0, 2.0, 3.0))
+    with pytest.raises(ConfigError, match='only with residual=True'):
+        Architecture(arch='gru', window=5, residual=False, vapour_head=VAPOUR_HEAD)
 
 
 def test_a_saturating_crop_factor_is_linear_for_a_young_crop_and_bounded_for_a_grown_one():

@@ -17,7 +17,7 @@ from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.learning.train import (_rows, evaluate, fit_scalers, fold_split,
                                            growth_by_stage, growth_by_stage_markdown,
                                            rollout_rmse, train, TrainConfig, windows,
-                                           with_relative_dry_weight)
+                                           with_relative_dry_weight, with_vapour_head)
 
 
 def toy_episodes(lengths=(60, 45, 80), seed=0):
@@ -181,6 +181,38 @@ def test_a_relative_dry_weight_head_is_fitted_kept_and_added_to_a_trained_networ
     assert load_checkpoint(tmp_path / 'saturating').architecture.dry_weight_saturation == s
     with pytest.raises(ConfigError, match='saturation_g_m2=0.0'):
         with_relative_dry_weight(plain, episodes, index, saturation_g_m2=0.0)
+
+
+def test_a_vapour_head_is_set_from_the_target_scaler_kept_and_added_to_a_trained_network(
+        tmp_path):
+    """TrainConfig.vapour_head takes the head's temperature and RH ranges from the target
+    scaler; the checkpoint keeps it; with_vapour_head gives a trained network the head,
+    its weights kept, once."""
+    episodes, window = toy_episodes(), 6
+    index = windows(episodes, window)
+    architecture = Architecture(arch='gru', window=window, residual=True)
+    config = TrainConfig(epochs=1, batch=32, lr=1e-3, standardize_change=True)
+    trained, _ = train(episodes, index, architecture, replace(config, vapour_head=True))
+    low, high = trained.target_scaler.low, trained.target_scaler.high
+    assert trained.architecture.vapour_head == pytest.approx(
+        (low[2], high[2] - low[2], low[3], high[3] - low[3]))
+    save_checkpoint(trained, tmp_path / 'vapour')
+    back = load_checkpoint(tmp_path / 'vapour')
+    assert back.architecture.vapour_head == trained.architecture.vapour_head
+    x = np.stack([episodes[0].features()[:window]] * 2)
+    np.testing.assert_allclose(back.predict(x), trained.predict(x), rtol=1e-6)
+    plain, _ = train(episodes, index, architecture, config)
+    converted = with_vapour_head(plain)
+    assert converted.architecture.vapour_head == pytest.approx(trained.architecture.vapour_head)
+    for key, value in plain.model.state_dict().items():
+        assert torch.equal(converted.model.state_dict()[key], value)
+    np.testing.assert_allclose(converted.predict(x)[:, :3], plain.predict(x)[:, :3], rtol=1e-6)
+    assert np.all(np.abs(converted.predict(x)[:, 3] - plain.predict(x)[:, 3]) > 1e-6)
+    with pytest.raises(ConfigError, match='vapour_head=.*None \\(not converted yet\\)'):
+        with_vapour_head(converted)
+    with pytest.raises(ConfigError, match='vapour_head'):
+        train(episodes, index, replace(architecture, residual=False),
+              replace(config, vapour_head=True))
 
 
 def test_training_lowers_the_loss_deterministically():

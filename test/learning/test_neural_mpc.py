@@ -129,25 +129,33 @@ def test_the_batched_l4casadi_network_equals_the_mapped_one(arch):
 
 
 @pytest.mark.slow
-def test_both_back_ends_scale_a_relative_dry_weight_head_alike():
-    """Architecture.dry_weight_relative inside the NLP: the CasADi graph and the PyTorch module
-    through L4CasADi give the same outputs, and not those of the network without it."""
+@pytest.mark.parametrize('head', ['dry_weight_relative', 'vapour_head'])
+def test_both_back_ends_give_a_head_alike(head):
+    """Architecture.dry_weight_relative and vapour_head inside the NLP: the CasADi graph and
+    the PyTorch module through L4CasADi give the same outputs, and not those of the network
+    without the head in the output it changes."""
     pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
     from greenhouse_ros.learning.checkpoints import Predictor
     from greenhouse_ros.learning.networks import RecurrentPredictor
+    from greenhouse_ros.learning.train import vapour_head
     shipped = load_default('gru')
-    model = RecurrentPredictor(replace(shipped.architecture, dry_weight_relative=(0.3, 2.0)))
+    setting = {'dry_weight_relative': (0.3, 2.0),
+               'vapour_head': vapour_head(shipped.target_scaler)}[head]
+    column = {'dry_weight_relative': 0, 'vapour_head': 3}[head]
+    model = RecurrentPredictor(replace(shipped.architecture, **{head: setting}))
     model.load_state_dict(shipped.model.state_dict())
-    relative = Predictor(model.eval(), shipped.feature_scaler, shipped.target_scaler)
+    changed = Predictor(model.eval(), shipped.feature_scaler, shipped.target_scaler)
     low, high = shipped.feature_scaler.low, shipped.feature_scaler.high
     window = low[:, None] + (high - low)[:, None] * np.random.default_rng(5).uniform(
         0.1, 0.9, (11, shipped.architecture.window))
     casadi_y, l4casadi_y, plain_y = (
         np.array(NeuralPrediction(p, backend=b).network(window)).ravel()
-        for p, b in ((relative, 'casadi'), (relative, 'l4casadi'), (shipped, 'casadi')))
+        for p, b in ((changed, 'casadi'), (changed, 'l4casadi'), (shipped, 'casadi')))
     np.testing.assert_allclose(l4casadi_y, casadi_y, rtol=1e-5)
-    assert abs(casadi_y[0] - plain_y[0]) > 1e-3 * abs(plain_y[0] - window[3, -1])
-    np.testing.assert_allclose(casadi_y[1:], plain_y[1:], rtol=1e-12)
+    assert abs(casadi_y[column] - plain_y[column]) > 1e-3 * abs(plain_y[column]
+                                                                - window[3 + column, -1])
+    others = [c for c in range(4) if c != column]
+    np.testing.assert_allclose(casadi_y[others], plain_y[others], rtol=1e-12)
 
 
 @pytest.mark.parametrize('name', ['gru', 'lstm'])
