@@ -8,7 +8,10 @@ each u and y of the window against van Henten's exact one (`learning.jacobians`)
 the last row's derivative, and the effect that a change held over the older rows has (the plant
 has none), both over the size of the true derivative (`rollout_training.jacobian_scales`). The
 neural MPC's QP sees the network only through this derivative, so this is the model error that
-the optimiser acts on, one step at a time.
+the optimiser acts on, one step at a time. A second table gives, per entry, the windows where
+the plant's derivative has its rarer sign and how many of them the network's shares: where the
+true derivative is small, an error of the usual size turns it (ventilation's answer on RH,
+positive on humid mild nights only: MODEL_CARD.md, "Ventilation on mild humid nights").
 
 Then each model's one-step dry-weight change by crop stage, by day and by night: the true
 and predicted mean change, the share of it the network predicts, its RMSE beside
@@ -48,18 +51,30 @@ def main() -> None:
           f'(held-out fold {args.fold} of {", ".join(d.name for d in args.data)})\n')
     print('| model | output | ' + ' | '.join(JACOBIAN_LABELS) + ' |')
     print('|---|---|' + '---:|' * len(JACOBIAN_LABELS))
+    fidelities = {}
     for name, predictor in models:
         test = fold_split(episodes, predictor.architecture.window, args.fold).test
         if not len(test):
             raise SystemExit(f'--data: fold {args.fold} holds no window of '
                              f'{predictor.architecture.window} steps')
-        fidelity = jacobian_fidelity(predictor, episodes,
-                                     test[::max(1, len(test) // args.windows)])
+        fidelity = fidelities[name] = jacobian_fidelity(
+            predictor, episodes, test[::max(1, len(test) // args.windows)])
         for o, output in enumerate(OUTPUTS):
             cells = [f"{fidelity['last_row_error'][o][c]:.2f} \\| "
                      f"{fidelity['older_rows_effect'][o][c]:.2f}"
                      for c in range(len(JACOBIAN_LABELS))]
             print(f'| {name} | {output} | ' + ' | '.join(cells) + ' |', flush=True)
+    print("\nwhere the plant's derivative has its rarer sign: the network's sign right on how "
+          "many of those windows (their share of all; –: the plant's keeps one sign)\n")
+    print('| model | output | ' + ' | '.join(JACOBIAN_LABELS) + ' |')
+    print('|---|---|' + '---:|' * len(JACOBIAN_LABELS))
+    for name, fidelity in fidelities.items():
+        for o, output in enumerate(OUTPUTS):
+            agreement, share = (fidelity[k][o] for k in ('rarer_sign_agreement',
+                                                         'rarer_sign_share'))
+            print(f'| {name} | {output} | ' + ' | '.join(
+                '–' if a is None else f'{a:.0%} ({f:.0%})' for a, f in zip(agreement, share))
+                + ' |')
     for name, predictor in models:
         test = fold_split(episodes, predictor.architecture.window, args.fold).test
         print(f"\n{name}: one step ahead, dry weight's change by crop stage "

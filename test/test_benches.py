@@ -319,15 +319,26 @@ def test_jacobian_fidelity_bench_prints_every_output_of_every_model(tmp_path):
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     derivatives, *stages = result.stdout.split("one step ahead, dry weight's change by crop")
-    body = [line for line in derivatives.splitlines() if line.startswith('| ')
-            and line.split(' | ')[0][2:] in DEFAULTS.values()]
-    assert [line.split(' | ')[:2] for line in body] == [
-        [f'| {DEFAULTS[m]}', o] for m in ('gru', 'lstm')
-        for o in ('dry weight', 'CO2', 'temperature', 'RH')]
-    for line in body:
-        cells = line.strip('| ').split(' | ')[2:]
+    errors, signs = derivatives.split("where the plant's derivative has its rarer sign")
+
+    def rows(text):
+        body = [line for line in text.splitlines() if line.startswith('| ')
+                and line.split(' | ')[0][2:] in DEFAULTS.values()]
+        assert [line.split(' | ')[:2] for line in body] == [
+            [f'| {DEFAULTS[m]}', o] for m in ('gru', 'lstm')
+            for o in ('dry weight', 'CO2', 'temperature', 'RH')]
+        return [line.strip('| ').split(' | ')[2:] for line in body]
+    for cells in rows(errors):
         pairs = [[float(v) for v in cell.split(' \\| ')] for cell in cells]
         assert len(pairs) == 7 and all(v >= 0 for pair in pairs for v in pair)
+    for o, cells in enumerate(rows(signs)):
+        assert len(cells) == 7
+        for cell in cells:   # 'right % (share %)', or none with the rarer sign
+            if cell != '–':
+                right, share = (float(v.strip('()%')) for v in cell.split())
+                assert 0 <= right <= 100 and 0 < share <= 50
+        if o % 4 == 2:   # CO2 dosing does not heat the air: no sign to get right
+            assert cells[0] == '–'
     # The one-step table by crop stage, one per model: two days from planting hold only the
     # young crop, which loses weight by night (the held-out tenth may hold no day).
     assert [derivatives.splitlines()[-1]] + [s.splitlines()[-1] for s in stages[:-1]] == [

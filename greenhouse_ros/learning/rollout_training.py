@@ -39,7 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 import time
-from typing import Callable
+from typing import Callable, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -564,7 +564,12 @@ def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDAr
     the last row's derivative and the RMS of the older rows' summed derivative (the effect
     of a change held over the whole window that the plant does not have), both over
     `jacobian_scales` of the plant's derivative at those windows (1: an error as large as the
-    derivative itself)."""
+    derivative itself). Beside them, per entry, the windows where the plant's derivative has
+    its rarer sign (of those beyond 1 % of the entry's scale): their share, and on how many of
+    them the network's last-row derivative has that sign too (None where there are none: the
+    plant's derivative keeps one sign, or is zero by the physics). There an error of the
+    usual size turns the sign: ventilation's answer on RH is such an entry, positive on humid
+    mild nights only."""
     scale = predictor.feature_scaler
     windows, _, _ = _rows(episodes, index, predictor.architecture.window)
     truth = plant_labels(windows[:, -1], scale, predictor.target_scaler)
@@ -576,8 +581,17 @@ def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDAr
     net = np.concatenate(nets)
     last_error = np.sqrt(np.mean((net[:, :, -1] - truth) ** 2, axis=0)) / scales
     older = np.sqrt(np.mean(net[:, :, :-1].sum(axis=2) ** 2, axis=0)) / scales
+    significant = np.abs(truth) > 0.01 * scales
+    positive, negative = significant & (truth > 0), significant & (truth < 0)
+    rarer = np.where((positive.sum(axis=0) <= negative.sum(axis=0))[None], positive, negative)
+    count = rarer.sum(axis=0)
+    agree = (rarer & (np.sign(net[:, :, -1]) == np.sign(truth))).sum(axis=0)
+    rarer_agreement = [[float(a / c) if c else None for a, c in zip(row_a, row_c)]
+                       for row_a, row_c in zip(agree, count)]
     return {'windows': int(len(index)), 'columns': list(JACOBIAN_LABELS),
-            'last_row_error': last_error.tolist(), 'older_rows_effect': older.tolist()}
+            'last_row_error': last_error.tolist(), 'older_rows_effect': older.tolist(),
+            'rarer_sign_share': (count / len(truth)).tolist(),
+            'rarer_sign_agreement': rarer_agreement}
 
 
 def jacobian_markdown(fidelity: dict[str, object]) -> str:
@@ -587,7 +601,21 @@ def jacobian_markdown(fidelity: dict[str, object]) -> str:
     lines = [f"one-step derivative by each input vs the plant's ({fidelity['windows']} held-out "
              'windows; error / size of the true derivative, last row | older rows)', '',
              '| output | ' + ' | '.join(JACOBIAN_LABELS[:3]) + ' |', '|---|' + '---:|' * 3]
-    for o, name in enumerate(('dry weight', 'CO2', 'temperature', 'RH')):
+    for o, name in enumerate(OUTPUT_NAMES):
         lines.append(f'| {name} | ' + ' | '.join(f'{last[o, c]:.2f} \\| {older[o, c]:.2f}'
                                                  for c in range(3)) + ' |')
+    if 'rarer_sign_agreement' not in fidelity:   # a checkpoint's report from before it
+        return '\n'.join(lines)
+    share = cast(list[list[float]], fidelity['rarer_sign_share'])
+    agreement = cast(list[list[float | None]], fidelity['rarer_sign_agreement'])
+    lines += ['', "where the plant's derivative has its rarer sign: the network's sign right on "
+              'how many of those windows (their share of all)', '',
+              '| output | ' + ' | '.join(JACOBIAN_LABELS[:3]) + ' |', '|---|' + '---:|' * 3]
+    for o, name in enumerate(OUTPUT_NAMES):
+        lines.append(f'| {name} | ' + ' | '.join(
+            '–' if agreement[o][c] is None else f'{agreement[o][c]:.0%} ({share[o][c]:.0%})'
+            for c in range(3)) + ' |')
     return '\n'.join(lines)
+
+
+OUTPUT_NAMES = ('dry weight', 'CO2', 'temperature', 'RH')

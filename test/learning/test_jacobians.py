@@ -175,6 +175,19 @@ def test_fidelity_is_zero_on_older_rows_for_a_one_row_window_and_matches_its_par
                                np.sqrt(np.mean(net[:, :, :2].sum(2) ** 2, 0)) / scales,
                                rtol=1e-6)
     assert got['windows'] == len(index) and got['columns'][0] == 'u_co2'
+    # The rarer sign of each entry, by hand.
+    significant = np.abs(truth) > 0.01 * scales
+    for o in range(4):
+        for c in range(7):
+            positive, negative = (significant[:, o, c] & (np.sign(truth[:, o, c]) == v)
+                                  for v in (1, -1))
+            rarer = positive if positive.sum() <= negative.sum() else negative
+            assert got['rarer_sign_share'][o][c] == pytest.approx(rarer.mean())
+            right = np.sign(net[:, o, -1, c]) == np.sign(truth[:, o, c])
+            expected = right[rarer].mean() if rarer.any() else None
+            assert got['rarer_sign_agreement'][o][c] == pytest.approx(expected)
+    assert got['rarer_sign_agreement'][2][0] is None   # CO2 dosing does not heat the air
+    assert any(v is not None and 0 < v < 1 for row in got['rarer_sign_agreement'] for v in row)
 
 
 def _phase_inputs(predictor, data):
