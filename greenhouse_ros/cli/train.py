@@ -100,6 +100,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     jacobian.add_argument('--jacobian-batch', type=int, default=JacobianConfig.batch)
     jacobian.add_argument('--jacobian-phase-weight', type=float, default=JacobianConfig.weight,
                           help='weight of the Jacobian term beside the one-step error')
+    jacobian.add_argument('--jacobian-rarer-sign-weight', type=float,
+                          default=JacobianConfig.rarer_sign_weight, metavar='W',
+                          help="factor on each derivative entry's Jacobian error at the windows "
+                               "where the plant's derivative has its rarer sign (default 1)")
     jacobian.add_argument('--jacobian-windows', type=int, default=JacobianConfig.windows,
                           help='training windows drawn for the phase')
     jacobian.add_argument('--jacobian-output-weights', type=float, nargs=4,
@@ -251,6 +255,7 @@ def main(args: argparse.Namespace) -> int:
             output_weights=tuple(args.jacobian_output_weights),
             young_crop_weight=args.jacobian_young_crop_weight,
             young_crop_below=args.young_crop_below,
+            rarer_sign_weight=args.jacobian_rarer_sign_weight,
             device=args.device, threads=args.threads)
         with tqdm(total=jacobian_config.steps, unit='step', file=sys.stderr,
                   mininterval=0.5 if sys.stderr.isatty() else 30.0) as bar:

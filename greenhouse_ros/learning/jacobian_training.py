@@ -30,7 +30,8 @@ from greenhouse_ros.learning.jacobians import plant_labels
 from greenhouse_ros.learning.networks import RecurrentPredictor
 from greenhouse_ros.learning.rollout_training import (DRY_WEIGHT_COLUMN, jacobian_error,
                                                       jacobian_scales, network_jacobian,
-                                                      Y_COLUMNS, young_crop_weights)
+                                                      rarer_sign, Y_COLUMNS,
+                                                      young_crop_weights)
 from greenhouse_ros.learning.train import _device, _rows
 
 
@@ -54,6 +55,11 @@ class JacobianConfig:
     tell a young crop's growth, and the few young windows lose it (1: off)."""
     young_crop_below: float = 10.0
     """Dry weight [g m-2] below which a crop counts as young."""
+    rarer_sign_weight: float = 1.0
+    """Factor on the Jacobian term of each entry at the windows where the plant's derivative
+    has its rarer sign (`rollout_training.rarer_sign`, over the drawn windows): RH by
+    ventilation rises on a sixth of them, and a squared error in units of the entry's RMS lets
+    the network keep the usual sign there (1: off)."""
     windows: int = 60_000
     """Training windows drawn once (without replacement where there are enough)."""
     validation_fraction: float = 0.05
@@ -74,6 +80,7 @@ class JacobianConfig:
                 'four weights >= 0, not all zero')
         require(self.young_crop_weight > 0, 'young_crop_weight', self.young_crop_weight, '> 0')
         require(self.young_crop_below > 0, 'young_crop_below', self.young_crop_below, '> 0')
+        require(self.rarer_sign_weight > 0, 'rarer_sign_weight', self.rarer_sign_weight, '> 0')
         require(self.windows >= 2, 'windows', self.windows, '>= 2')
         require(0 < self.validation_fraction < 0.5, 'validation_fraction',
                 self.validation_fraction, 'in (0, 0.5)')
@@ -112,13 +119,15 @@ class LabelledWindows:
 def phase_terms(model: RecurrentPredictor, data: LabelledWindows, batch: torch.Tensor,
                 change: torch.Tensor, scale: torch.Tensor, *, create_graph: bool,
                 output_weights: torch.Tensor | None = None,
-                window_weights: torch.Tensor | None = None
+                window_weights: torch.Tensor | None = None,
+                entry_weights: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(one-step error, Jacobian term) on the windows `batch`: the mean squared one-step
     error in units of `change` (4,), each output's times `output_weights` (4,; none: ones)
     and each window's times `window_weights` (n,: of all the data's windows; none: ones),
     and the mean over outputs and columns of the squared Jacobian error summed over the
-    window's rows, over `scale` (4, 7)."""
+    window's rows, over `scale` (4, 7), each window's entry times `entry_weights` (n, 4, 7;
+    none: ones)."""
     x = data.x[batch]
     squared = ((model(x) - data.y[batch]) / change) ** 2
     if output_weights is not None:
@@ -128,8 +137,10 @@ def phase_terms(model: RecurrentPredictor, data: LabelledWindows, batch: torch.T
     one_step = torch.mean(squared)
     with torch.enable_grad():
         net = network_jacobian(model, x, create_graph=create_graph)
-    jacobian = torch.mean(jacobian_error(net, data.jacobian[batch], scale).pow(2).sum(dim=2))
-    return one_step, jacobian
+    squared_jacobian = jacobian_error(net, data.jacobian[batch], scale).pow(2).sum(dim=2)
+    if entry_weights is not None:
+        squared_jacobian = squared_jacobian * entry_weights[batch]
+    return one_step, torch.mean(squared_jacobian)
 
 
 def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray[np.int64],
@@ -169,6 +180,12 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
     data_young, val_young = (young_crop_weights(t.dry_weight, config.young_crop_below,
                                                 config.young_crop_weight).to(device)
                              for t in (data, val))
+    data_entries = val_entries = None
+    if config.rarer_sign_weight != 1.0:   # each set's rarer signs (the same, on these sizes)
+        data_entries, val_entries = (torch.as_tensor(np.where(
+            rarer_sign(t.jacobian.double().cpu().numpy(), scale.double().cpu().numpy()),
+            config.rarer_sign_weight, 1.0), dtype=torch.float32, device=device)
+            for t in (data, val))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, config.steps)
     history = JacobianHistory()
@@ -180,7 +197,7 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
         with torch.no_grad():
             terms = [phase_terms(model, val, torch.arange(i, min(i + 512, len(val))), change,
                                  scale, create_graph=False, output_weights=weights,
-                                 window_weights=val_young)
+                                 window_weights=val_young, entry_weights=val_entries)
                      for i in range(0, len(val), 512)]
         history.step.append(step)
         history.validation_one_step.append(float(np.mean([float(t[0]) for t in terms])))
@@ -192,7 +209,8 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
         optimiser.zero_grad()
         one_step, jacobian = phase_terms(model, data, batch, change, scale, create_graph=True,
                                          output_weights=weights,
-                                         window_weights=data_young)
+                                         window_weights=data_young,
+                                         entry_weights=data_entries)
         (one_step + config.weight * jacobian).backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
         optimiser.step()

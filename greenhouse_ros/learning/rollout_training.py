@@ -581,9 +581,7 @@ def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDAr
     net = np.concatenate(nets)
     last_error = np.sqrt(np.mean((net[:, :, -1] - truth) ** 2, axis=0)) / scales
     older = np.sqrt(np.mean(net[:, :, :-1].sum(axis=2) ** 2, axis=0)) / scales
-    significant = np.abs(truth) > 0.01 * scales
-    positive, negative = significant & (truth > 0), significant & (truth < 0)
-    rarer = np.where((positive.sum(axis=0) <= negative.sum(axis=0))[None], positive, negative)
+    rarer = rarer_sign(truth, scales)
     count = rarer.sum(axis=0)
     agree = (rarer & (np.sign(net[:, :, -1]) == np.sign(truth))).sum(axis=0)
     rarer_agreement = [[float(a / c) if c else None for a, c in zip(row_a, row_c)]
@@ -592,6 +590,15 @@ def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDAr
             'last_row_error': last_error.tolist(), 'older_rows_effect': older.tolist(),
             'rarer_sign_share': (count / len(truth)).tolist(),
             'rarer_sign_agreement': rarer_agreement}
+
+
+def rarer_sign(truth: NDArray[np.float64], scales: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """(n, 4, 7): where each entry of the plant's scaled one-step Jacobians `truth` (n, 4, 7)
+    has the sign it has on fewer of the n windows, among those beyond 1 % of the entry's
+    `scales` (4, 7) (an entry with one sign, or zero by the physics, has none)."""
+    significant = np.abs(truth) > 0.01 * scales
+    positive, negative = significant & (truth > 0), significant & (truth < 0)
+    return np.where((positive.sum(axis=0) <= negative.sum(axis=0))[None], positive, negative)
 
 
 def jacobian_markdown(fidelity: dict[str, object]) -> str:

@@ -278,3 +278,48 @@ def test_the_young_crop_weight_scales_the_one_step_error_of_young_windows_alone(
         JacobianConfig(young_crop_weight=0)
     with pytest.raises(ConfigError, match='young_crop_below=-1'):
         JacobianConfig(young_crop_below=-1)
+
+
+def test_the_rarer_sign_weight_multiplies_the_jacobian_error_where_the_plant_has_that_sign(
+        episode):
+    """rarer_sign marks, per entry, the windows where the plant's derivative has the sign it
+    has less often (none for an entry with one sign); phase_terms' entry_weights multiply
+    those entries' squared errors, and a phase with JacobianConfig.rarer_sign_weight runs."""
+    from greenhouse_ros.errors import ConfigError
+    from greenhouse_ros.learning.jacobian_training import (JacobianConfig, LabelledWindows,
+                                                           phase_terms, train_jacobian)
+    from greenhouse_ros.learning.rollout_training import rarer_sign
+    from greenhouse_ros.learning.train import windows
+    truth = np.zeros((5, 4, 7))
+    truth[:, 0, 0] = [1.0, 2.0, -1.0, 3.0, 0.0]     # one negative of four signed
+    truth[:, 1, 1] = [-1.0, -2.0, -1.0, -3.0, -1.0]   # one sign throughout
+    truth[:, 2, 2] = [1.0, -1.0, 1.0, -1.0, 0.0]    # a tie: positive counts as rarer
+    rarer = rarer_sign(truth, np.ones((4, 7)))
+    assert rarer[:, 0, 0].tolist() == [False, False, True, False, False]
+    assert not rarer[:, 1, 1].any()
+    assert rarer[:, 2, 2].tolist() == [True, False, True, False, False]
+    assert rarer.sum() == 3
+    predictor = tiny_predictor(episode, seed=4)
+    index = windows([episode], 3)
+    data = LabelledWindows(predictor, [episode], index)
+    change, scale, everything = _phase_inputs(predictor, data)
+    mask = rarer_sign(data.jacobian.double().numpy(), scale.double().numpy())
+    assert 0 < mask.mean() < 0.5
+    weights = torch.as_tensor(np.where(mask, 4.0, 1.0), dtype=torch.float32)
+    with torch.no_grad():
+        plain = phase_terms(predictor.model, data, everything, change, scale,
+                            create_graph=False)
+        weighted = phase_terms(predictor.model, data, everything, change, scale,
+                               create_graph=False, entry_weights=weights)
+    with torch.enable_grad():
+        net = network_jacobian(predictor.model, data.x)
+    squared = jacobian_error(net, data.jacobian, scale).pow(2).sum(dim=2).detach()
+    assert float(weighted[1]) == pytest.approx(float(torch.mean(squared * weights)), rel=1e-5)
+    assert float(weighted[1]) > float(plain[1])
+    assert float(weighted[0]) == float(plain[0])   # the one-step error untouched
+    config = JacobianConfig(steps=20, batch=32, lr=1e-2, windows=len(index),
+                            rarer_sign_weight=5.0)
+    _, history = train_jacobian(predictor, [episode], index, config)
+    assert all(np.isfinite(history.validation_jacobian))
+    with pytest.raises(ConfigError, match='rarer_sign_weight=0.0'):
+        JacobianConfig(rarer_sign_weight=0.0)
