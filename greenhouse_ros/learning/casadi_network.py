@@ -93,7 +93,7 @@ def _forward(steps: list[ca.MX], w: dict[str, ca.DM], a: Architecture) -> ca.MX:
                 crop = -ca.expm1(-a.dry_weight_saturation * crop) / a.dry_weight_saturation
             out = ca.vertcat(out[0, :] * crop, out[1:, :])
         out = out + y_now
-        if a.vapour_head is not None:   # RH through the vapour density: networks.forward
+        if a.vapour_head is not None:   # networks.residual_output's RH, in CasADi
             rh = rh_through_vapour(y_now[2, :], y_now[3, :], out[2, :], out[3, :] - y_now[3, :],
                                    a.vapour_head, CASADI)
             out = ca.vertcat(out[:3, :], rh)

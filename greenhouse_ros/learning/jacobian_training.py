@@ -59,7 +59,8 @@ class JacobianConfig:
     """Factor on the Jacobian term of each entry at the windows where the plant's derivative
     has its rarer sign (`rollout_training.rarer_sign`, over the drawn windows): RH by
     ventilation rises on a sixth of them, and a squared error in units of the entry's RMS lets
-    the network keep the usual sign there (1: off)."""
+    the network keep the usual sign there. At 5 on the GRU default's first command it turned
+    RH's sign by temperature and not by ventilation (MODEL_CARD). 1: off."""
     windows: int = 60_000
     """Training windows drawn once (without replacement where there are enough)."""
     validation_fraction: float = 0.05

@@ -72,7 +72,9 @@ class Architecture:
     output map (`rh_through_vapour`). Ventilation moves both: it cools the air, which raises
     RH, and swaps its vapour for the outdoor air's, which lowers it only where that is
     drier; on a humid mild night the sum is a rise, and a network that predicts RH directly
-    learns the data's usual answer (drying) there (MODEL_CARD). None: off (the paper's)."""
+    learns the data's usual answer (drying) there. Tried on the GRU default's recipe, it did
+    not turn that answer and cost one-step accuracy (MODEL_CARD, "Ventilation on mild humid
+    nights"). None: off (the paper's)."""
 
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")

@@ -77,7 +77,7 @@ def output(x: Any, p: VanHentenParams = DEFAULT_PARAMS, ops: Ops = NUMPY) -> Any
 def rh_per_vapour_density(temp_c: Any, p: VanHentenParams = DEFAULT_PARAMS,
                           ops: Ops = NUMPY) -> Any:
     """RH [%] per kg m-3 of water vapour in air at `temp_c` [°C]: SPEC §1's output map of
-    x4, the inverse of the saturation density (elementwise; any `ops` with an exp)."""
+    x4, 100 over the saturation vapour density (elementwise; any `ops` with an exp)."""
     return (1e2 * p.gas_constant * (temp_c + p.kelvin_offset_co2)
             / (11 * ops.exp(p.rh_b * temp_c / (temp_c + p.rh_c))))
 
