@@ -344,10 +344,36 @@ def test_a_node_killed_mid_run_fails_the_run_by_name_and_its_bag_still_scores(ro
     if killed_recorder:
         with pytest.raises(BagFormatError, match='truncated or corrupt'):
             read_bag(out / 'run.mcap')
-    bag = read_bag(out / 'run.mcap', allow_truncated=killed_recorder)
+    try:
+        bag = read_bag(out / 'run.mcap', allow_truncated=killed_recorder)
+    except BagFormatError as error:   # seen once in a dozen runs (2026-12-25): keep the facts
+        log = out / 'logs' / 'metrics_recorder.log'
+        tail = log.read_text()[-2000:] if log.exists() else '(none)'
+        raise AssertionError(f'{error}\nrecovered: {_recovered(out / "run.mcap")}\n'
+                             f'recorder log: {tail}') from None
     assert bag.truncated == killed_recorder
     assert 600 <= bag.trajectory.steps < 96 * days
     assert_same_trajectory(bag.trajectory, simulate('rule', days), rows=len(bag.trajectory))
+
+
+def _recovered(path):
+    """Per topic of what a cut-short MCAP file still holds: message count, first and last
+    step (log time over 900 s), in file order, and where the reading stopped."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+    topics, steps = {}, {}
+    try:
+        with path.open('rb') as stream:
+            for record in StreamReader(stream, skip_magic=False).records:
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message):
+                    steps.setdefault(topics[record.channel_id], []).append(
+                        record.log_time // (900 * 10 ** 9))
+        stopped = 'at the end'
+    except Exception as error:   # the cut: what stopped the reader is the finding
+        stopped = f'at {type(error).__name__} after {path.stat().st_size} bytes'
+    return {'stopped': stopped, **{t: (len(s), s[0], s[-1]) for t, s in steps.items()}}
 
 
 def test_real_time_mode_keeps_the_last_control_when_the_controller_is_late(graph, tmp_path):
