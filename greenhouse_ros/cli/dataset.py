@@ -111,6 +111,9 @@ def _generate(args: argparse.Namespace, plan: DatasetPlan, scenarios: list[Scena
                                                progress=lambda episode_id: bar.update(1))
         night = (f' and {plan.step_night_responses} from night rows'
                  if plan.step_night_responses else '')
+        drawn = len(branches) * (plan.step_responses + plan.step_night_responses)
+        written = sum(branches.values())
         print(f'step responses: {len(branches)} episodes got {plan.step_responses} branches'
-              f'{night} of {plan.step_horizon} steps each')
+              f'{night} of {plan.step_horizon} steps each; {written} written ({drawn - written} '
+              'dropped where the plant clamped a state)')
     return 0

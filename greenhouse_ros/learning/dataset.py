@@ -571,9 +571,10 @@ def _step_response_unit(args: tuple[str, Episode, StepResponseConfig, int],
 
 def generate_step_responses(folder: str | Path, config: StepResponseConfig = StepResponseConfig(),
                             progress: Callable[[str], None] | None = None, *,
-                            executor: ExecutorConfig | None = None) -> list[str]:
+                            executor: ExecutorConfig | None = None) -> dict[str, int]:
     """Write step responses for every episode of a dataset that has none yet, each episode a
-    unit of `executor` (default: this process); returns their ids. The settings are kept in
+    unit of `executor` (default: this process); returns the branches written, by episode id
+    (fewer than drawn where the plant clamped a state). The settings are kept in
     DIR/step_responses.json; other settings are refused."""
     folder = Path(folder)
     settings = folder / 'step_responses.json'
@@ -597,14 +598,14 @@ def generate_step_responses(folder: str | Path, config: StepResponseConfig = Ste
             episode = Episode(d=data['d'], u=data['u'], y=data['y'])
         seed = int(np.random.SeedSequence([config.seed, index]).generate_state(1)[0])
         units.append(Unit(f'step responses {episode_id}', (episode_id, episode, config, seed)))
-    done = []
+    done: dict[str, int] = {}
     for unit, branches in run_units(_step_response_unit, units, executor or ExecutorConfig()):
         episode_id = unit.args[0]
         target = _steps_path(folder, episode_id)
         partial = target.with_suffix('.partial.npz')
         np.savez_compressed(partial, **asdict(branches))
         os.replace(partial, target)   # atomic, as the episodes
-        done.append(episode_id)
+        done[episode_id] = len(branches)
         if progress:
             progress(episode_id)
     return done

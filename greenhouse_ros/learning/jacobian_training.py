@@ -182,11 +182,12 @@ def train_jacobian(predictor: Predictor, episodes: list[Episode], index: NDArray
                                                 config.young_crop_weight).to(device)
                              for t in (data, val))
     data_entries = val_entries = None
-    if config.rarer_sign_weight != 1.0:   # each set's rarer signs (the same, on these sizes)
+    if config.rarer_sign_weight != 1.0:   # which sign is rarer: the training windows say
+        truth = data.jacobian.double().cpu().numpy()
         data_entries, val_entries = (torch.as_tensor(np.where(
-            rarer_sign(t.jacobian.double().cpu().numpy(), scale.double().cpu().numpy()),
-            config.rarer_sign_weight, 1.0), dtype=torch.float32, device=device)
-            for t in (data, val))
+            rarer_sign(t.jacobian.double().cpu().numpy(), scale.double().cpu().numpy(),
+                       reference=truth), config.rarer_sign_weight, 1.0),
+            dtype=torch.float32, device=device) for t in (data, val))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, config.steps)
     history = JacobianHistory()

@@ -22,6 +22,7 @@ VAPOUR_REFERENCE_C = 15.0
 """Temperature [°C] at which Architecture.vapour_head's raw RH output is RH's change: there a
 network converted to the head predicts as before (its weights kept) while it holds the
 temperature."""
+_RH_PER_VAPOUR_AT_REFERENCE = float(rh_per_vapour_density(VAPOUR_REFERENCE_C))
 
 
 @dataclass(frozen=True)
@@ -165,7 +166,7 @@ def rh_through_vapour(temp_now: Any, rh_now: Any, temp_next: Any, change: Any,
     t_low, t_span, rh_low, rh_span = head
     now_c, next_c = t_low + t_span * temp_now, t_low + t_span * temp_next
     vapour = (rh_low + rh_span * rh_now) / rh_per_vapour_density(now_c, ops=ops)
-    vapour = vapour + change * rh_span / float(rh_per_vapour_density(VAPOUR_REFERENCE_C))
+    vapour = vapour + change * rh_span / _RH_PER_VAPOUR_AT_REFERENCE
     return (rh_per_vapour_density(next_c, ops=ops) * vapour - rh_low) / rh_span
 
 

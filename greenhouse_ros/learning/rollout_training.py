@@ -592,13 +592,20 @@ def jacobian_fidelity(predictor: Predictor, episodes: list[Episode], index: NDAr
             'rarer_sign_agreement': rarer_agreement}
 
 
-def rarer_sign(truth: NDArray[np.float64], scales: NDArray[np.float64]) -> NDArray[np.bool_]:
+def rarer_sign(truth: NDArray[np.float64], scales: NDArray[np.float64],
+               reference: NDArray[np.float64] | None = None) -> NDArray[np.bool_]:
     """(n, 4, 7): where each entry of the plant's scaled one-step Jacobians `truth` (n, 4, 7)
-    has the sign it has on fewer of the n windows, among those beyond 1 % of the entry's
-    `scales` (4, 7) (an entry with one sign, or zero by the physics, has none)."""
-    significant = np.abs(truth) > 0.01 * scales
-    positive, negative = significant & (truth > 0), significant & (truth < 0)
-    return np.where((positive.sum(axis=0) <= negative.sum(axis=0))[None], positive, negative)
+    has the sign that entry has on fewer of the `reference` windows (default: `truth`'s own),
+    among those beyond 1 % of the entry's `scales` (4, 7); an entry with one sign there, or
+    zero by the physics, has none."""
+    def signs(jacobian: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        significant = np.abs(jacobian) > 0.01 * scales
+        return significant & (jacobian > 0), significant & (jacobian < 0)
+    positive, negative = signs(truth)
+    counted = signs(reference) if reference is not None else (positive, negative)
+    rarer_is_positive = counted[0].sum(axis=0) <= counted[1].sum(axis=0)
+    one_sign = np.minimum(counted[0].sum(axis=0), counted[1].sum(axis=0)) == 0
+    return np.where(rarer_is_positive[None], positive, negative) & ~one_sign[None]
 
 
 def jacobian_markdown(fidelity: dict[str, object]) -> str:

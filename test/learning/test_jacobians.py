@@ -299,6 +299,10 @@ def test_the_rarer_sign_weight_multiplies_the_jacobian_error_where_the_plant_has
     assert not rarer[:, 1, 1].any()
     assert rarer[:, 2, 2].tolist() == [True, False, True, False, False]
     assert rarer.sum() == 3
+    # Which sign is rarer may come from other windows: the first alone, judged by all five.
+    first = rarer_sign(truth[:1], np.ones((4, 7)), reference=truth)
+    assert not first[0, 0, 0] and first[0, 2, 2] and first.sum() == 1
+    assert not rarer_sign(truth[:1], np.ones((4, 7))).any()   # by itself: one sign each
     predictor = tiny_predictor(episode, seed=4)
     index = windows([episode], 3)
     data = LabelledWindows(predictor, [episode], index)

@@ -2,6 +2,7 @@
 
 import json
 from pathlib import Path
+import re
 import shutil
 import subprocess
 import sys
@@ -51,6 +52,12 @@ def test_night_step_responses_are_a_setting_of_the_dataset(tiny_dataset, tmp_pat
         path.unlink()
     result = run(*options, '--step-night-responses', '5')
     assert 'got 6 branches and 5 from night rows of 4 steps each' in result.stdout
+    # The count printed is of what is on disk.
+    from greenhouse_ros.learning.dataset import load_step_responses
+    on_disk = sum(len(b) for b in load_step_responses(copy) if b is not None)
+    episodes, written, dropped = (int(v) for v in re.search(
+        r'(\d+) episodes got .*; (\d+) written \((\d+) dropped', result.stdout).groups())
+    assert written == on_disk and written + dropped == episodes * 11 and written > 0
     assert json.loads((copy / 'step_responses.json').read_text())['night_count'] == 5
     lone = subprocess.run([EXE, *options[:-4], '--step-night-responses', '5'],
                           capture_output=True, text=True, timeout=600)
