@@ -84,6 +84,10 @@ class PlantSimConfig:
     initial_state: list[float] = _param(
         [float(v) for v in X0],
         'x(0): dry weight [kg m-2], CO2 [kg m-3], temperature [°C], humidity [kg m-3]')
+    reader_timeout_s: float = _param(
+        10.0, "measure step 0 once each writer has matched the graph's readers of its topic, "
+              'waiting at most this long [s] (0: at once): a recorder matched later would '
+              'record step 0 after later steps', (0.0, 3600.0))
     run_id: str = _run_id()
 
     def __post_init__(self) -> None:

@@ -79,15 +79,21 @@ class TrajectoryAssembler:
         """Samples kept (the first of each topic and step)."""
         return sum(len(per_step) for per_step in self.samples.values())
 
+    def missing(self, m: int) -> list[str]:
+        """The topics row m still lacks: its measurement and weather, the control applied over
+        [m-1, m) and, in a bag that records the state at all, its state (a run stopped by
+        SIGINT can end between a step's messages)."""
+        needed = [(contract.MEASUREMENT, m), (contract.WEATHER, m)]
+        if m > 0:
+            needed.append((contract.APPLIED_CONTROL, m - 1))
+        if self.samples.get(contract.STATE.name):
+            needed.append((contract.STATE, m))
+        return [topic.name for topic, step in needed
+                if step not in self.samples.get(topic.name, {})]
+
     def complete(self, m: int) -> bool:
-        """Row m is complete: its measurement and weather, the control applied over [m-1, m)
-        and, in a bag that records the state at all, its state (a run stopped by SIGINT can
-        end between a step's messages)."""
-        states = self.samples.get(contract.STATE.name)
-        return (m in self.samples.get(contract.MEASUREMENT.name, {})
-                and m in self.samples.get(contract.WEATHER.name, {})
-                and (m == 0 or m - 1 in self.samples.get(contract.APPLIED_CONTROL.name, {}))
-                and (not states or m in states))
+        """Row m is complete: it lacks nothing (missing)."""
+        return not self.missing(m)
 
     def row(self, m: int) -> tuple[Any, Any, Any] | None:
         """Row m as (d(m), y(m), u(m-1) or None for m = 0); None while it is incomplete."""
@@ -121,7 +127,7 @@ class TrajectoryAssembler:
         """
         m = self.last_complete_step()
         if m < 0:
-            raise ContractError('no complete step: measurement and weather of step 0 missing')
+            raise ContractError(f'no complete step: step 0 has no {", ".join(self.missing(0))}')
         rows = m + 1
 
         def table(topic: Topic, width: int, n: int) -> np.ndarray:

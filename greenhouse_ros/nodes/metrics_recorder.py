@@ -42,6 +42,8 @@ class MetricsRecorder(Node):
         self.assembler = TrajectoryAssembler()
         self.rejections = Rejections(self.get_logger())
         self.running = RunningScores()
+        self._readers: dict[str, Any] = {}
+        self._refused: dict[str, int] = {}   # per topic, writers whose QoS the reader refused
         self.writer = BagWriter(path, chunk_size=c.chunk_size_kib * 1024, metadata={
             'scenario': c.scenario, 'controller': c.controller, 'start': c.start,
             'step_s': '900.0', 'package_version': __version__, 'run_id': c.run_id,
@@ -53,9 +55,27 @@ class MetricsRecorder(Node):
             self._record(Float64MultiArray, topic.name, contract.FLOAT64_MULTI_ARRAY,
                          self._callback(topic))
         self.writer.add_topic(contract.METRICS.name, contract.FLOAT64_MULTI_ARRAY, _qos.OFFERED)
-        self._metrics_pub = self.create_publisher(Float64MultiArray, contract.METRICS.name,
-                                                  _qos.PUBLISH)
+        # The metrics are offered once every reader has matched its writers: the replayer
+        # waits for that writer before step 0, so no step 0 reaches the bag from the history,
+        # after later steps (nodes/_qos.py). No time limit: the replayer's start-up has one.
+        self._metrics_pub: Any = None
+        self._matched = _qos.MatchGate(
+            lambda: _qos.unmatched_writers(self._readers, self._compatible_writers),
+            float('inf'), self.get_logger(), contract.METRICS.name)
+        self._poll = _qos.wall_timer(self, 0.05, self._offer_metrics)
         self.get_logger().info(f'recording to {path}')
+
+    def _offer_metrics(self) -> None:
+        """Offer the metrics once the readers have matched their writers, at the latest when a
+        row completes (its writers matched, whatever else the graph holds)."""
+        if self._metrics_pub is None and (self._matched.open() or self.running.rows):
+            self.destroy_timer(self._poll)
+            self._metrics_pub = self.create_publisher(Float64MultiArray, contract.METRICS.name,
+                                                      _qos.PUBLISH)
+
+    def _compatible_writers(self, topic: str) -> int:
+        """Publishers of `topic` in this node's graph, less those whose QoS it refused."""
+        return self.count_publishers(topic) - self._refused.get(topic, 0)
 
     def _record(self, kind: Any, topic: str, type_name: str,
                 callback: Callable[[bytes], None]) -> None:
@@ -64,13 +84,14 @@ class MetricsRecorder(Node):
         self.writer.add_topic(topic, type_name, _qos.OFFERED)
 
         def refused(status: Any) -> None:
+            self._refused[topic] = status.total_count
             self.get_logger().error(
                 f'{topic}: a publisher offers a QoS this recorder cannot match (policy '
                 f'{status.last_policy_kind}, {status.total_count} so far): its messages are '
                 'not recorded; publish with durability transient_local (README, "QoS")')
-        self.create_subscription(kind, topic, callback, _qos.RECORD, raw=True,
-                                 event_callbacks=SubscriptionEventCallbacks(
-                                     incompatible_qos=refused))
+        self._readers[topic] = self.create_subscription(
+            kind, topic, callback, _qos.RECORD, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=refused))
 
     def _callback(self, topic: Topic) -> Callable[[bytes], None]:
         return lambda data: self._on_message(topic, data)
@@ -125,6 +146,7 @@ class MetricsRecorder(Node):
         values = [metrics[name] for name in contract.METRIC_FIELDS[:-1]]
         data = to_cdr(contract.METRICS, step, [*values, float(self.assembler.rejected)],
                       self.config.run_id)
+        self._offer_metrics()
         self._metrics_pub.publish(data)
         self.writer.write(contract.METRICS.name, data, int(step * 900e9))
 

@@ -3,8 +3,10 @@
 On the weather of step k it integrates the previous step with the control in force and
 publishes y(k) and x(k); on a control for the current step it makes it the control in force
 and acknowledges it on the applied-control topic. A control that misses its step (real-time
-mode) leaves the last one in force, and that is what is acknowledged. Each step's health
-(clamped state, saturated or missing control, rejected messages) goes to /diagnostics.
+mode) leaves the last one in force, and that is what is acknowledged. Step 0 is measured only
+once every writer has matched the graph's readers of its topic (nodes/_qos.py: a recorder
+matched later would record it after later steps). Each step's health (clamped state,
+saturated or missing control, rejected messages) goes to /diagnostics.
 """
 
 from __future__ import annotations
@@ -51,6 +53,14 @@ class PlantSim(Node):
             Float64MultiArray, contract.APPLIED_CONTROL.name, _qos.PUBLISH)
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, contract.DIAGNOSTICS_TOPIC, _qos.PUBLISH)
+        writers = {contract.MEASUREMENT.name: self._measurement_pub,
+                   contract.STATE.name: self._state_pub,
+                   contract.APPLIED_CONTROL.name: self._applied_pub,
+                   contract.DIAGNOSTICS_TOPIC: self._diagnostics_pub}
+        self._step_zero = _qos.MatchGate(lambda: _qos.unmatched(writers),
+                                         self.config.reader_timeout_s, self.get_logger(),
+                                         'step 0')
+        self._held: Any = None   # the weather of step 0 until the gate opens, and its poll
         # Raw: the contract's messages are read from their CDR bytes (nodes/_messages.py).
         self.create_subscription(Float64MultiArray, contract.WEATHER.name, self._on_weather,
                                  _qos.SUBSCRIBE, raw=True)
@@ -70,6 +80,10 @@ class PlantSim(Node):
         if k != self._step + 1:   # not the replayer's next step: someone else's, counted
             return self.rejections.report(contract.WEATHER.name, ContractError(
                 f'{contract.WEATHER.name}: step {k} after step {self._step}, not the next'))
+        if k == 0 and not self._step_zero.open():
+            if self._held is None:   # polled till then
+                self._held = _qos.wall_timer(self, 0.01, lambda: self._release(data))
+            return
         if k > 0:
             missed = self._applied_step < k - 1
             if missed:   # missed deadline: the last control stays in force
@@ -87,6 +101,13 @@ class PlantSim(Node):
         self._d = sample.values
         self._step = k
         self._publish(k)
+
+    def _release(self, weather: bytes) -> None:
+        """Measure step 0 once the gate opens (the replayer's repeats may have done it)."""
+        if self._step_zero.open():
+            self.destroy_timer(self._held)
+            if self._step < 0:
+                self._on_weather(weather)
 
     def _publish(self, k: int) -> None:
         run = self.config.run_id

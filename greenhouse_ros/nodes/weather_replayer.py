@@ -24,12 +24,11 @@ from greenhouse_ros.nodes._spin import spin_node
 from greenhouse_ros.wiring import make_weather, scenario_name
 
 # Who must be there before step 0: (topic, publishers, subscribers) at least, counting this
-# node's own subscriptions. Plant: weather, control; controller: forecast, measurement;
-# recorder: all; this node: measurement, applied control.
-_GRAPH = ((contract.MEASUREMENT.name, 1, 3), (contract.CONTROL.name, 1, 2),
-          (contract.APPLIED_CONTROL.name, 1, 3))
-# Readers our own writers must have matched (DDS matching, not only graph discovery).
-_MATCHED = ((contract.WEATHER.name, 2), (contract.FORECAST.name, 2))
+# node's own subscriptions: a writer of each and the graph's readers (_qos.READERS), and the
+# recorder's metrics, which it offers once its readers have matched the writers (_qos.py).
+_GRAPH = (*((topic.name, 1, len(_qos.READERS[topic.name]))
+            for topic in (contract.MEASUREMENT, contract.CONTROL, contract.APPLIED_CONTROL)),
+          (contract.METRICS.name, 1, 0))
 STARTUP_REPEAT_S = 1.0
 """Lock-step: step 0 is said again this often [s] until this run's plant applies a control for
 it. The readiness check counts nodes, not runs (another graph on the domain satisfies it), and
@@ -89,9 +88,11 @@ class WeatherReplayer(Node):
             self.get_logger().debug(f'step {k}')
 
     def _graph_ready(self) -> bool:
-        writers = {contract.WEATHER.name: self._weather_pub,
+        # Our own writers must have matched their readers (DDS matching, not only discovery).
+        writers = {contract.CLOCK_TOPIC: self._clock_pub,
+                   contract.WEATHER.name: self._weather_pub,
                    contract.FORECAST.name: self._forecast_pub}
-        return (all(writers[t].get_subscription_count() >= n for t, n in _MATCHED)
+        return (not _qos.unmatched(writers)
                 and all(self.count_publishers(t) >= pubs and self.count_subscribers(t) >= subs
                         for t, pubs, subs in _GRAPH))
 

@@ -14,6 +14,7 @@ from greenhouse_ros.bag import (BagConflictError, BagFormatError, BagRunError, c
 from greenhouse_ros.bag.schema import message_definition
 from greenhouse_ros.closed_loop import run_closed_loop
 from greenhouse_ros.control import RuleBasedController
+from greenhouse_ros.errors import ContractError
 from greenhouse_ros.scores import score
 from greenhouse_ros.weather import synthetic_weather
 
@@ -231,6 +232,9 @@ def test_a_step_whose_state_was_not_recorded_is_not_a_complete_row(known_run):
             assembler.add(contract.STATE, Sample(k, known_run.x[k]))
             assembler.add(contract.APPLIED_CONTROL, Sample(k, known_run.u[k]))
     assert assembler.last_complete_step() == 2 and assembler.row(3) is None
+    assert assembler.missing(3) == [contract.STATE.name]
+    assert assembler.missing(4) == [contract.MEASUREMENT.name, contract.WEATHER.name,
+                                    contract.APPLIED_CONTROL.name, contract.STATE.name]
     trajectory = assembler.trajectory()
     assert len(trajectory) == 3 and np.isfinite(trajectory.x).all()
     assembler.add(contract.STATE, Sample(3, known_run.x[3]))
@@ -238,3 +242,17 @@ def test_a_step_whose_state_was_not_recorded_is_not_a_complete_row(known_run):
     assembler.forget_before(2)   # what the recorder does once rows 0..2 are scored
     assert assembler.row(3) is not None and assembler.row(2) is None
     assert min(min(per_step) for per_step in assembler.samples.values()) == 2
+
+
+def test_a_record_without_step_0_names_what_step_0_lacks(known_run):
+    """What a recorder killed before the plant's step 0 reached a chunk leaves (the replayer's
+    messages without the plant's): the error says which topics, not a fixed pair."""
+    assembler = TrajectoryAssembler()
+    for k in range(3):
+        assembler.add(contract.WEATHER, Sample(k, known_run.d[k]))
+    with pytest.raises(ContractError, match=r'step 0 has no /greenhouse/measurement$'):
+        assembler.trajectory()
+    assembler.add(contract.STATE, Sample(1, known_run.x[1]))
+    with pytest.raises(ContractError, match='step 0 has no /greenhouse/measurement, '
+                                            '/greenhouse/state$'):
+        assembler.trajectory()

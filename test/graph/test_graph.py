@@ -203,6 +203,45 @@ def test_a_plant_that_starts_after_step_0_still_hears_it(graph, tmp_path):
     assert_same_trajectory(bag.trajectory, simulate('rule', 0.5))
 
 
+def test_a_recorder_that_starts_last_records_every_rows_step_0_ahead_of_later_steps(
+        graph, tmp_path):
+    """The start-up waits for both ends of every row topic to match (nodes/_qos.py), so the
+    bag holds step 0 of each row's topic ahead of any later step, in the first chunk a kill
+    leaves (a plant matched 75 steps late once reached the file after step 75; killed before
+    its next chunk, such a bag has no complete step)."""
+    bag_path = tmp_path / 'last.mcap'
+    run = f'run_id:={injector.RUN}'
+    graph.start('weather_replayer', 'days:=0.5', run)
+    graph.start('plant_sim', run)
+    graph.start('nmpc_controller', 'model:=rule', run)
+    time.sleep(3.0)
+    assert 'day 0 of' not in graph.log('weather_replayer')   # no step 0 without a recorder
+    graph.start('metrics_recorder', f'bag_path:={bag_path}', run)
+    assert graph.wait('weather_replayer', timeout=120) == 0, graph.log('weather_replayer')
+    graph.stop()
+    assert 'without matching' not in graph.log('plant_sim') + graph.log('metrics_recorder')
+    order = _file_order(bag_path)
+    later = next(i for i, (_, step) in enumerate(order) if step >= 1)
+    for topic in (contract.WEATHER, contract.MEASUREMENT, contract.STATE,
+                  contract.APPLIED_CONTROL):
+        assert order.index((topic.name, 0)) < later, (topic.name, order[:later + 1])
+    assert_same_trajectory(read_bag(bag_path).trajectory, simulate('rule', 0.5))
+
+
+def _file_order(path):
+    """(topic, step) of each contract message of an MCAP file, in file order."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+    topics, order = {}, []
+    with path.open('rb') as stream:
+        for record in StreamReader(stream, skip_magic=False).records:
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message) and topics[record.channel_id] in contract.BY_NAME:
+                order.append((topics[record.channel_id], record.log_time // (900 * 10 ** 9)))
+    return order
+
+
 def test_the_injectors_kinds_each_break_the_contract_their_own_way():
     """The stranger's 21 kinds, decoded offline: each refused with its own reason on every
     input topic, but the foreign step, which is valid (and only foreign to the season); its
