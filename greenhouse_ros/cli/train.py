@@ -22,7 +22,7 @@ from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, jacobia
 from greenhouse_ros.learning.train import (evaluate, evaluate_growth_by_stage, fold_split,
                                            growth_by_stage_markdown, rollout_rmse, train,
                                            TrainConfig, with_relative_dry_weight,
-                                           with_vapour_head)
+                                           with_vapour_head, with_vapour_input)
 
 UNITS = ('g m-2', 'ppm', '°C', '%')
 
@@ -61,6 +61,12 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
                              "density's, RH from it and the predicted temperature by van "
                              "Henten's output map; with --init, the checkpoint's network is "
                              'given that head, its weights kept')
+    parser.add_argument('--vapour-input', action='store_true',
+                        help="the indoor air's water vapour density less the outdoor air's "
+                             'as one more input of every window row, computed inside the '
+                             "network (the NLP's window is unchanged); with --init, the "
+                             "checkpoint's network is given it, its weights kept and the new "
+                             "input's zero")
 
 
 def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
@@ -70,7 +76,7 @@ def training_config(args: argparse.Namespace, **fixed: object) -> TrainConfig:
                   device=args.device, standardize_change=args.standardize_change,
                   output_weights=tuple(args.output_weights),
                   dry_weight_relative=args.dry_weight_relative,
-                  vapour_head=args.vapour_head, **fixed)
+                  vapour_head=args.vapour_head, vapour_input=args.vapour_input, **fixed)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -238,6 +244,9 @@ def main(args: argparse.Namespace) -> int:
         if args.vapour_head and predictor.architecture.vapour_head is None:
             predictor = with_vapour_head(predictor)
             info['vapour_head_from'] = str(args.init)
+        if args.vapour_input and predictor.architecture.vapour_input is None:
+            predictor = with_vapour_input(predictor)
+            info['vapour_input_from'] = str(args.init)
         info.update({k: init.info[k] for k in ('config', 'history') if k in init.info})
         info['init'] = {'checkpoint': str(args.init), 'data': init.info.get('data')}
         # The roll-out phases the checkpoint went through before this one, oldest first.

@@ -18,7 +18,9 @@ from numpy.typing import NDArray
 import torch
 
 from greenhouse_ros.learning.checkpoints import Predictor
-from greenhouse_ros.learning.networks import Architecture, rh_through_vapour
+from greenhouse_ros.learning.networks import (Architecture, OUTDOOR_HUMIDITY_COLUMN,
+                                              RH_COLUMN, rh_through_vapour, TEMP_COLUMN,
+                                              vapour_difference)
 from greenhouse_ros.plant.van_henten import CASADI
 
 
@@ -68,6 +70,10 @@ def _forward(steps: list[ca.MX], w: dict[str, ca.DM], a: Architecture) -> ca.MX:
     """Scaled inputs of each time step, (features, B) for B windows, oldest first -> scaled
     y(t+1) (outputs, B)."""
     cell = _gru_step if a.arch == 'gru' else _lstm_step
+    if a.vapour_input is not None:   # networks.with_vapour_input, in CasADi
+        steps = [ca.vertcat(step, vapour_difference(
+            step[TEMP_COLUMN, :], step[RH_COLUMN, :], step[OUTDOOR_HUMIDITY_COLUMN, :],
+            a.vapour_input, CASADI)) for step in steps]
     sequence = steps
     for layer in range(a.layers):
         last = layer == a.layers - 1

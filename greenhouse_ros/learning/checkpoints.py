@@ -127,8 +127,9 @@ def load_checkpoint(path: str | Path) -> Predictor:
         fields['change_scale'] = tuple(float(v) for v in fields['change_scale'])
     if fields.get('dry_weight_relative') is not None:
         fields['dry_weight_relative'] = tuple(float(v) for v in fields['dry_weight_relative'])
-    if fields.get('vapour_head') is not None:
-        fields['vapour_head'] = tuple(float(v) for v in fields['vapour_head'])
+    for name in ('vapour_head', 'vapour_input'):
+        if fields.get(name) is not None:
+            fields[name] = tuple(float(v) for v in fields[name])
     if fields.get('dry_weight_saturation') is not None:
         fields['dry_weight_saturation'] = float(fields['dry_weight_saturation'])
     architecture = Architecture(**fields)

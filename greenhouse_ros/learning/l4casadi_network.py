@@ -32,7 +32,7 @@ from torch import nn
 from greenhouse_ros.control.codegen import cache_base
 from greenhouse_ros.errors import ConfigError, require
 from greenhouse_ros.learning.checkpoints import Predictor
-from greenhouse_ros.learning.networks import residual_output
+from greenhouse_ros.learning.networks import residual_output, with_vapour_input
 
 LIBRARY_SUFFIX = '.dylib' if sys.platform == 'darwin' else '.so'
 BUILD_OPTIONS = {'generate_jac': True, 'generate_adj1': False, 'generate_jac_adj1': False,
@@ -109,7 +109,7 @@ class PhysicalWindowModule(nn.Module):
         """(B, features, L) physical windows -> (B, outputs) physical y(t+1)."""
         a = self.architecture
         x = (windows - self._w('feature_low')) / self._w('feature_span')
-        sequence = x
+        sequence = with_vapour_input(x, a, feature_dim=1)
         for layer in range(a.layers):
             forward = self._direction(sequence, layer, '')
             if a.bidirectional:
@@ -166,7 +166,7 @@ def fingerprint(predictor: Predictor) -> str:
         'features': predictor.feature_scaler.as_dict(),
         'targets': predictor.target_scaler.as_dict(),
         'torch': torch.__version__, 'l4casadi': getattr(l4casadi, '__version__', '2.0.0'),
-        'build': BUILD_OPTIONS, 'module': 'functional/3',   # PhysicalWindowModule's code
+        'build': BUILD_OPTIONS, 'module': 'functional/4',   # PhysicalWindowModule's code
     }, sort_keys=True).encode())
     return digest.hexdigest()[:16]
 

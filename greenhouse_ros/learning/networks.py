@@ -77,6 +77,15 @@ class Architecture:
     not turn that answer and cost one-step accuracy (MODEL_CARD, "Ventilation on mild humid
     nights"). None: off (the paper's)."""
 
+    vapour_input: tuple[float, ...] | None = None
+    """(temperature low, span [°C], RH low, span [%], outdoor humidity low, span [kg m-3]) of
+    the feature scaler, with which every window row gets one more input, computed inside the
+    network: the indoor air's water vapour density (from RH and temperature, van Henten's
+    output map) less the outdoor air's, over VAPOUR_FEATURE_SCALE (`vapour_difference`). Its
+    sign is the sign of what ventilation does to the air's vapour: the network infers it from
+    RH and temperature otherwise. The NLP's window is unchanged (the feature is part of the
+    graph). None: off (the paper's)."""
+
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
         require(self.window >= 1, 'window', self.window, '>= 1')
@@ -106,6 +115,19 @@ class Architecture:
                     'four finite numbers (temperature low, span > 0, RH low, span > 0), '
                     'only with residual=True')
 
+        if self.vapour_input is not None:
+            require(len(self.vapour_input) == 6
+                    and all(math.isfinite(v) for v in self.vapour_input)
+                    and all(span > 0 for span in self.vapour_input[1::2]),
+                    'vapour_input', self.vapour_input, 'six finite numbers (temperature, RH and '
+                    'outdoor humidity: low, span > 0 each)')
+
+    @property
+    def recurrent_inputs(self) -> int:
+        """Inputs per time step of the first recurrent layer: the window's features and the
+        ones the network adds (vapour_input)."""
+        return self.n_features + (self.vapour_input is not None)
+
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
 
@@ -117,7 +139,7 @@ class RecurrentPredictor(nn.Module):
         super().__init__()
         a = self.architecture = architecture
         cell = nn.GRU if a.arch == 'gru' else nn.LSTM
-        recurrent = cell(a.n_features, a.hidden, num_layers=a.layers, batch_first=True,
+        recurrent = cell(a.recurrent_inputs, a.hidden, num_layers=a.layers, batch_first=True,
                          bidirectional=a.bidirectional)
         setattr(self, a.arch, recurrent)
         width = a.hidden * (2 if a.bidirectional else 1)
@@ -133,7 +155,7 @@ class RecurrentPredictor(nn.Module):
         return getattr(self, self.architecture.arch)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        sequence, _ = self.recurrent(x)
+        sequence, _ = self.recurrent(with_vapour_input(x, self.architecture))
         out = self.fc2(self.dropout(torch.relu(self.fc1(sequence[:, -1, :]))))
         if self.architecture.residual:   # inputs and targets share the y scaling
             if self._change_scale is not None:
@@ -168,6 +190,35 @@ def rh_through_vapour(temp_now: Any, rh_now: Any, temp_next: Any, change: Any,
     vapour = (rh_low + rh_span * rh_now) / rh_per_vapour_density(now_c, ops=ops)
     vapour = vapour + change * rh_span / _RH_PER_VAPOUR_AT_REFERENCE
     return (rh_per_vapour_density(next_c, ops=ops) * vapour - rh_low) / rh_span
+
+
+VAPOUR_FEATURE_SCALE = 0.005
+"""kg m-3 of vapour density difference per unit of Architecture.vapour_input's feature: the
+indoor air holds up to about that much more than the outdoor air in winter."""
+TEMP_COLUMN, RH_COLUMN, OUTDOOR_HUMIDITY_COLUMN = 5, 6, 10
+"""Where y_temp, y_rh and d_hum sit among the input features (dataset.FEATURES)."""
+
+
+def vapour_difference(temp: Any, rh: Any, outdoor: Any, scaling: tuple[float, ...],
+                      ops: Ops) -> Any:
+    """Architecture.vapour_input's feature, elementwise (torch or CasADi by `ops`): the
+    indoor vapour density [kg m-3] that RH and temperature give, less the outdoor humidity,
+    over VAPOUR_FEATURE_SCALE; the arguments scaled as the features are."""
+    t_low, t_span, rh_low, rh_span, d_low, d_span = scaling
+    indoor = (rh_low + rh_span * rh) / rh_per_vapour_density(t_low + t_span * temp, ops=ops)
+    return (indoor - (d_low + d_span * outdoor)) / VAPOUR_FEATURE_SCALE
+
+
+def with_vapour_input(x: torch.Tensor, architecture: Architecture, feature_dim: int = -1
+                      ) -> torch.Tensor:
+    """Scaled windows with Architecture.vapour_input's feature appended along `feature_dim`
+    (the last for (batch, window, features)); unchanged when off."""
+    if architecture.vapour_input is None:
+        return x
+    temp, rh, outdoor = (x.select(feature_dim, c)
+                         for c in (TEMP_COLUMN, RH_COLUMN, OUTDOOR_HUMIDITY_COLUMN))
+    extra = vapour_difference(temp, rh, outdoor, architecture.vapour_input, TORCH)
+    return torch.cat([x, extra.unsqueeze(feature_dim)], dim=feature_dim)
 
 
 def relative_dry_weight_change(change: torch.Tensor, y_now: torch.Tensor,

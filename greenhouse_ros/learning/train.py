@@ -20,7 +20,8 @@ import torch
 from greenhouse_ros.errors import require
 from greenhouse_ros.learning.checkpoints import Predictor
 from greenhouse_ros.learning.dataset import Episode, FEATURES, TARGETS
-from greenhouse_ros.learning.networks import Architecture, RecurrentPredictor
+from greenhouse_ros.learning.networks import (Architecture, OUTDOOR_HUMIDITY_COLUMN,
+                                              RecurrentPredictor, RH_COLUMN, TEMP_COLUMN)
 from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.weather.weather import NIGHT_RADIATION
 
@@ -59,6 +60,9 @@ class TrainConfig:
     (Architecture.dry_weight_relative, fitted on the training windows)."""
     vapour_head: bool = False
     """Residual networks: RH through the air's vapour density (Architecture.vapour_head)."""
+    vapour_input: bool = False
+    """The indoor-outdoor vapour density difference as one more input of every window row
+    (Architecture.vapour_input, its scaling the feature scaler's)."""
 
     def __post_init__(self) -> None:
         require(self.epochs >= 1, 'epochs', self.epochs, '>= 1')
@@ -183,6 +187,28 @@ def with_vapour_head(predictor: Predictor) -> Predictor:
     require(a.vapour_head is None, 'vapour_head', a.vapour_head, 'None (not converted yet)')
     model = RecurrentPredictor(replace(a, vapour_head=vapour_head(predictor.target_scaler)))
     model.load_state_dict(predictor.model.state_dict())
+    return replace(predictor, model=model.eval())
+
+
+def vapour_input(feature_scaler: MinMaxScaler) -> tuple[float, ...]:
+    """Architecture.vapour_input for a feature scaler: its indoor temperature's, RH's and
+    outdoor humidity's low and span."""
+    low, span = feature_scaler.low, feature_scaler.high - feature_scaler.low
+    return tuple(float(v) for c in (TEMP_COLUMN, RH_COLUMN, OUTDOOR_HUMIDITY_COLUMN)
+                 for v in (low[c], span[c]))
+
+
+def with_vapour_input(predictor: Predictor) -> Predictor:
+    """`predictor` with Architecture.vapour_input, its weights kept and the first layer's
+    weights of the new input zero: it predicts as before, and the fine-tuning that follows
+    learns what the feature is worth."""
+    a = predictor.architecture
+    require(a.vapour_input is None, 'vapour_input', a.vapour_input, 'None (not converted yet)')
+    model = RecurrentPredictor(replace(a, vapour_input=vapour_input(predictor.feature_scaler)))
+    state = predictor.model.state_dict()
+    for key in [k for k in state if k.startswith(f'{a.arch}.weight_ih_l0')]:
+        state[key] = torch.cat([state[key], torch.zeros_like(state[key][:, :1])], dim=1)
+    model.load_state_dict(state)
     return replace(predictor, model=model.eval())
 
 
@@ -346,6 +372,8 @@ def train(episodes: list[Episode], index: NDArray[np.int64], architecture: Archi
             config.vapour_head, 'False for a network that is not residual')
     if config.vapour_head and architecture.vapour_head is None:
         architecture = replace(architecture, vapour_head=vapour_head(target_scaler))
+    if config.vapour_input and architecture.vapour_input is None:
+        architecture = replace(architecture, vapour_input=vapour_input(feature_scaler))
     device = _device(config.device)
 
     def tensors(idx: NDArray[np.int64]) -> tuple[torch.Tensor, torch.Tensor]:

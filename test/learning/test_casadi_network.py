@@ -20,6 +20,7 @@ from greenhouse_ros.plant.van_henten import output, state_from_output
 
 
 VAPOUR_HEAD = (5.0, 25.0, 40.0, 60.0)
+VAPOUR_INPUT = (5.0, 25.0, 40.0, 60.0, 0.002, 0.01)
 """A vapour head's (temperature low, span [°C], RH low, span [%]): 5-30 °C, 40-100 %."""
 
 
@@ -27,19 +28,21 @@ def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed:
                      ) -> Predictor:
     """residual: False, True, 'scaled' (residual with a per-output change_scale),
     'relative' (scaled, and dry weight's change proportional to the crop), 'saturating'
-    (relative, the crop factor saturating) or 'vapour' (scaled, RH through the vapour
-    density)."""
+    (relative, the crop factor saturating), 'vapour' (scaled, RH through the vapour
+    density) or 'vapour_input' (scaled, the vapour density difference as an input)."""
     torch.manual_seed(seed)
     relative = residual in ('relative', 'saturating')
-    change_scale = (0.3, 0.01, 2.0, 0.7) if residual in ('scaled', 'vapour') or relative \
-        else None
+    change_scale = (0.3, 0.01, 2.0, 0.7) if residual in ('scaled', 'vapour', 'vapour_input') \
+        or relative else None
     architecture = Architecture(arch=arch, window=5, layers=2, hidden=6, head=5,
                                 bidirectional=bidirectional, residual=bool(residual),
                                 change_scale=change_scale,
                                 dry_weight_relative=(0.2, 1.5) if relative else None,
                                 dry_weight_saturation=0.7 if residual == 'saturating'
                                 else None,
-                                vapour_head=VAPOUR_HEAD if residual == 'vapour' else None)
+                                vapour_head=VAPOUR_HEAD if residual == 'vapour' else None,
+                                vapour_input=VAPOUR_INPUT if residual == 'vapour_input'
+                                else None)
     model = RecurrentPredictor(architecture)
     with torch.no_grad():   # weights well away from zero, so every gate matters
         for parameter in model.parameters():
@@ -55,7 +58,7 @@ def random_predictor(arch: str, bidirectional: bool, residual: bool | str, seed:
 @pytest.mark.parametrize('arch', ['gru', 'lstm'])
 @pytest.mark.parametrize('bidirectional', [False, True])
 @pytest.mark.parametrize('residual', [False, True, 'scaled', 'relative', 'saturating',
-                                      'vapour'])
+                                      'vapour', 'vapour_input'])
 def test_casadi_network_equals_pytorch_on_random_windows(arch, bidirectional, residual):
     predictor = random_predictor(arch, bidirectional, residual, seed=3)
     network = network_function(predictor)
@@ -191,6 +194,35 @@ def test_a_vapour_head_holds_the_vapour_density_and_reads_rh_at_the_predicted_te
         Architecture(arch='gru', window=5, residual=True, vapour_head=(1.0, 0.0, 2.0, 3.0))
     with pytest.raises(ConfigError, match='only with residual=True'):
         Architecture(arch='gru', window=5, residual=False, vapour_head=VAPOUR_HEAD)
+
+
+def test_the_vapour_input_is_the_indoor_less_the_outdoor_vapour_density():
+    """Architecture.vapour_input's feature, by hand: RH over van Henten's RH per vapour density
+    at the temperature, less the outdoor humidity, over VAPOUR_FEATURE_SCALE; the recurrent
+    layer takes one input more, the window does not."""
+    from greenhouse_ros.learning.networks import (VAPOUR_FEATURE_SCALE, vapour_difference,
+                                                  with_vapour_input)
+    from greenhouse_ros.plant.van_henten import rh_per_vapour_density
+    predictor = random_predictor('gru', True, 'vapour_input', seed=4)
+    a = predictor.architecture
+    assert (a.n_features, a.recurrent_inputs) == (11, 12)
+    assert predictor.model.gru.weight_ih_l0.shape[1] == 12
+    temp_c, rh, outdoor = 18.0, 85.0, 0.0075   # a mild humid night outside and in
+    scaled = [(temp_c - 5.0) / 25.0, (rh - 40.0) / 60.0, (outdoor - 0.002) / 0.01]
+    indoor = rh / float(rh_per_vapour_density(temp_c))
+    assert 0.01 < indoor < 0.02   # about 13 g m-3 at 18 °C, 85 %
+    expected = (indoor - outdoor) / VAPOUR_FEATURE_SCALE
+    from greenhouse_ros.learning.networks import TORCH
+    got = vapour_difference(*(torch.tensor(v, dtype=torch.float64) for v in scaled),
+                            VAPOUR_INPUT, TORCH)
+    assert float(got) == pytest.approx(expected, rel=1e-12)
+    x = torch.zeros(2, 5, 11, dtype=torch.float64)
+    x[..., 5], x[..., 6], x[..., 10] = scaled
+    extended = with_vapour_input(x, a)
+    assert extended.shape == (2, 5, 12) and torch.equal(extended[..., :11], x)
+    assert torch.allclose(extended[..., 11], torch.full((2, 5), expected, dtype=torch.float64))
+    with pytest.raises(ConfigError, match='vapour_input=.*six finite numbers'):
+        Architecture(arch='gru', window=5, vapour_input=(1.0, 0.0, 2.0, 3.0, 0.0, 1.0))
 
 
 def test_a_saturating_crop_factor_is_linear_for_a_young_crop_and_bounded_for_a_grown_one():

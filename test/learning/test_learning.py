@@ -17,7 +17,8 @@ from greenhouse_ros.learning.scaling import MinMaxScaler
 from greenhouse_ros.learning.train import (_rows, evaluate, fit_scalers, fold_split,
                                            growth_by_stage, growth_by_stage_markdown,
                                            rollout_rmse, train, TrainConfig, windows,
-                                           with_relative_dry_weight, with_vapour_head)
+                                           with_relative_dry_weight, with_vapour_head,
+                                           with_vapour_input)
 
 
 def toy_episodes(lengths=(60, 45, 80), seed=0):
@@ -181,6 +182,35 @@ def test_a_relative_dry_weight_head_is_fitted_kept_and_added_to_a_trained_networ
     assert load_checkpoint(tmp_path / 'saturating').architecture.dry_weight_saturation == s
     with pytest.raises(ConfigError, match='saturation_g_m2=0.0'):
         with_relative_dry_weight(plain, episodes, index, saturation_g_m2=0.0)
+
+
+def test_a_vapour_input_is_set_from_the_feature_scaler_kept_and_added_to_a_trained_network(
+        tmp_path):
+    """TrainConfig.vapour_input takes the feature's scaling from the feature scaler; the
+    checkpoint keeps it; with_vapour_input gives a trained network the input with zero
+    weights, so it predicts as before, once."""
+    episodes, window = toy_episodes(), 6
+    index = windows(episodes, window)
+    architecture = Architecture(arch='gru', window=window, residual=True)
+    config = TrainConfig(epochs=1, batch=32, lr=1e-3, standardize_change=True)
+    trained, _ = train(episodes, index, architecture, replace(config, vapour_input=True))
+    low, high = trained.feature_scaler.low, trained.feature_scaler.high
+    assert trained.architecture.vapour_input == pytest.approx(
+        tuple(v for c in (5, 6, 10) for v in (low[c], high[c] - low[c])))
+    save_checkpoint(trained, tmp_path / 'vapour')
+    back = load_checkpoint(tmp_path / 'vapour')
+    assert back.architecture.vapour_input == trained.architecture.vapour_input
+    x = np.stack([episodes[0].features()[:window]] * 2)
+    np.testing.assert_allclose(back.predict(x), trained.predict(x), rtol=1e-6)
+    plain, _ = train(episodes, index, architecture, config)
+    converted = with_vapour_input(plain)
+    assert converted.architecture.vapour_input == pytest.approx(
+        trained.architecture.vapour_input)
+    np.testing.assert_allclose(converted.predict(x), plain.predict(x), rtol=1e-6)
+    first = converted.model.gru.weight_ih_l0
+    assert first.shape[1] == 12 and torch.count_nonzero(first[:, 11]) == 0
+    with pytest.raises(ConfigError, match='vapour_input=.*None \\(not converted yet\\)'):
+        with_vapour_input(converted)
 
 
 def test_a_vapour_head_is_set_from_the_target_scaler_kept_and_added_to_a_trained_network(

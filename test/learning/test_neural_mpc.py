@@ -158,6 +158,32 @@ def test_both_back_ends_give_a_head_alike(head):
     np.testing.assert_allclose(casadi_y[others], plain_y[others], rtol=1e-12)
 
 
+@pytest.mark.slow
+def test_both_back_ends_compute_the_vapour_input_alike():
+    """Architecture.vapour_input inside the NLP: the CasADi graph and the PyTorch module
+    through L4CasADi give the same outputs, and, once the new input has weights, not those of
+    the network without it (converted, with zero weights, it gives those exactly)."""
+    pytest.importorskip('l4casadi', reason='tools/install.sh installs l4casadi')
+    import torch
+    from greenhouse_ros.learning.train import with_vapour_input
+    shipped = load_default('gru')
+    converted = with_vapour_input(shipped)
+    low, high = shipped.feature_scaler.low, shipped.feature_scaler.high
+    window = low[:, None] + (high - low)[:, None] * np.random.default_rng(5).uniform(
+        0.1, 0.9, (11, shipped.architecture.window))
+
+    def outputs(predictor, backend):
+        return np.array(NeuralPrediction(predictor, backend=backend).network(window)).ravel()
+    plain_y = outputs(shipped, 'casadi')
+    np.testing.assert_allclose(outputs(converted, 'casadi'), plain_y, rtol=1e-12)
+    with torch.no_grad():
+        for name in ('weight_ih_l0', 'weight_ih_l0_reverse'):
+            getattr(converted.model.gru, name)[:, 11] = 0.5
+    casadi_y, l4casadi_y = outputs(converted, 'casadi'), outputs(converted, 'l4casadi')
+    np.testing.assert_allclose(l4casadi_y, casadi_y, rtol=1e-5)
+    assert np.all(np.abs(casadi_y - plain_y) > 1e-6 * np.abs(plain_y))
+
+
 @pytest.mark.parametrize('name', ['gru', 'lstm'])
 def test_neural_controllers_respect_bounds_and_rate_limits_on_every_step(name, weather):
     controller = make_controller(name, horizon=SHORT)
