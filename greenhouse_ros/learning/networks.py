@@ -84,7 +84,9 @@ class Architecture:
     output map) less the outdoor air's, over VAPOUR_FEATURE_SCALE (`vapour_difference`). Its
     sign is the sign of what ventilation does to the air's vapour: the network infers it from
     RH and temperature otherwise. The NLP's window is unchanged (the feature is part of the
-    graph). None: off (the paper's)."""
+    graph). Tried on the GRU default's recipe, it gave nothing that a longer Jacobian phase
+    without it did not (MODEL_CARD, "The vapour density difference as an input"). None: off
+    (the paper's)."""
 
     def __post_init__(self) -> None:
         require(self.arch in ('gru', 'lstm'), 'arch', self.arch, "'gru' or 'lstm'")
@@ -114,7 +116,6 @@ class Architecture:
                     'vapour_head', self.vapour_head,
                     'four finite numbers (temperature low, span > 0, RH low, span > 0), '
                     'only with residual=True')
-
         if self.vapour_input is not None:
             require(len(self.vapour_input) == 6
                     and all(math.isfinite(v) for v in self.vapour_input)

@@ -220,8 +220,10 @@ def test_a_recorder_that_starts_last_records_every_rows_step_0_ahead_of_later_st
     assert graph.wait('weather_replayer', timeout=120) == 0, graph.log('weather_replayer')
     graph.stop()
     assert 'without matching' not in graph.log('plant_sim') + graph.log('metrics_recorder')
+    # Between writers a message may pass one sent just before it (a bag once had applied
+    # control 0 after weather 1): late history comes after dozens of steps.
     order = _file_order(bag_path)
-    later = next(i for i, (_, step) in enumerate(order) if step >= 1)
+    later = next(i for i, (_, step) in enumerate(order) if step >= 4)
     for topic in (contract.WEATHER, contract.MEASUREMENT, contract.STATE,
                   contract.APPLIED_CONTROL):
         assert order.index((topic.name, 0)) < later, (topic.name, order[:later + 1])
