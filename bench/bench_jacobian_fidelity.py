@@ -29,11 +29,10 @@ from greenhouse_ros.cli.train import load_data
 from greenhouse_ros.learning.checkpoints import load_checkpoint
 from greenhouse_ros.learning.default_models import DEFAULTS, load_default
 from greenhouse_ros.learning.jacobians import JACOBIAN_LABELS
-from greenhouse_ros.learning.rollout_training import jacobian_fidelity
+from greenhouse_ros.learning.rollout_training import (jacobian_fidelity, OUTPUT_NAMES,
+                                                      rarer_sign_cell)
 from greenhouse_ros.learning.train import (evaluate_growth_by_stage, fold_split,
                                            growth_by_stage_markdown)
-
-OUTPUTS = ('dry weight', 'CO2', 'temperature', 'RH')
 
 
 def main() -> None:
@@ -59,7 +58,7 @@ def main() -> None:
                              f'{predictor.architecture.window} steps')
         fidelity = fidelities[name] = jacobian_fidelity(
             predictor, episodes, test[::max(1, len(test) // args.windows)])
-        for o, output in enumerate(OUTPUTS):
+        for o, output in enumerate(OUTPUT_NAMES):
             cells = [f"{fidelity['last_row_error'][o][c]:.2f} \\| "
                      f"{fidelity['older_rows_effect'][o][c]:.2f}"
                      for c in range(len(JACOBIAN_LABELS))]
@@ -69,11 +68,11 @@ def main() -> None:
     print('| model | output | ' + ' | '.join(JACOBIAN_LABELS) + ' |')
     print('|---|---|' + '---:|' * len(JACOBIAN_LABELS))
     for name, fidelity in fidelities.items():
-        for o, output in enumerate(OUTPUTS):
+        for o, output in enumerate(OUTPUT_NAMES):
             agreement, share = (fidelity[k][o] for k in ('rarer_sign_agreement',
                                                          'rarer_sign_share'))
             print(f'| {name} | {output} | ' + ' | '.join(
-                '–' if a is None else f'{a:.0%} ({f:.0%})' for a, f in zip(agreement, share))
+                rarer_sign_cell(a, f) for a, f in zip(agreement, share))
                 + ' |')
     for name, predictor in models:
         test = fold_split(episodes, predictor.architecture.window, args.fold).test

@@ -54,6 +54,7 @@ from greenhouse_ros.learning.train import _device, _rows, episode_offsets
 
 U_COLUMNS, Y_COLUMNS, D_COLUMNS = slice(0, 3), slice(3, 7), slice(7, 11)   # FEATURES order
 DRY_WEIGHT_COLUMN = 3
+OUTPUT_NAMES = ('dry weight', 'CO2', 'temperature', 'RH')
 
 
 def young_crop_weights(dry_weight: torch.Tensor, below: float, weight: float) -> torch.Tensor:
@@ -608,6 +609,12 @@ def rarer_sign(truth: NDArray[np.float64], scales: NDArray[np.float64],
     return np.where(rarer_is_positive[None], positive, negative) & ~one_sign[None]
 
 
+def rarer_sign_cell(agreement: float | None, share: float) -> str:
+    """A table cell of jacobian_fidelity's rarer sign: '31% (17%)', or '–' where the plant's
+    derivative keeps one sign."""
+    return '–' if agreement is None else f'{agreement:.0%} ({share:.0%})'
+
+
 def jacobian_markdown(fidelity: dict[str, object]) -> str:
     """The inputs' block of `jacobian_fidelity` as a Markdown table."""
     last = np.asarray(fidelity['last_row_error'])
@@ -626,10 +633,6 @@ def jacobian_markdown(fidelity: dict[str, object]) -> str:
               'how many of those windows (their share of all)', '',
               '| output | ' + ' | '.join(JACOBIAN_LABELS[:3]) + ' |', '|---|' + '---:|' * 3]
     for o, name in enumerate(OUTPUT_NAMES):
-        lines.append(f'| {name} | ' + ' | '.join(
-            '–' if agreement[o][c] is None else f'{agreement[o][c]:.0%} ({share[o][c]:.0%})'
-            for c in range(3)) + ' |')
+        lines.append(f'| {name} | ' + ' | '.join(rarer_sign_cell(agreement[o][c], share[o][c])
+                                                 for c in range(3)) + ' |')
     return '\n'.join(lines)
-
-
-OUTPUT_NAMES = ('dry weight', 'CO2', 'temperature', 'RH')

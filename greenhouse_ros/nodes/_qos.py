@@ -47,6 +47,14 @@ SUBSCRIBE = _profile(DurabilityPolicy.VOLATILE)
 RECORD = _profile(DurabilityPolicy.TRANSIENT_LOCAL)
 """The recorder's readers: history of writers matched late (a volatile writer is refused and
 reported, nodes/metrics_recorder.py)."""
+
+
+def recordable(offered: QoSProfile) -> bool:
+    """Whether a writer offering `offered` can be matched by the recorder's RECORD readers."""
+    return (offered.reliability == ReliabilityPolicy.RELIABLE
+            and offered.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 OFFERED = OfferedQos(depth=DEPTH, durability='transient_local')
 """PUBLISH as rosbag2 records it."""
 

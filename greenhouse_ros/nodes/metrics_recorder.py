@@ -43,7 +43,6 @@ class MetricsRecorder(Node):
         self.rejections = Rejections(self.get_logger())
         self.running = RunningScores()
         self._readers: dict[str, Any] = {}
-        self._refused: dict[str, int] = {}   # per topic, writers whose QoS the reader refused
         self.writer = BagWriter(path, chunk_size=c.chunk_size_kib * 1024, metadata={
             'scenario': c.scenario, 'controller': c.controller, 'start': c.start,
             'step_s': '900.0', 'package_version': __version__, 'run_id': c.run_id,
@@ -74,8 +73,10 @@ class MetricsRecorder(Node):
                                                       _qos.PUBLISH)
 
     def _compatible_writers(self, topic: str) -> int:
-        """Publishers of `topic` in this node's graph, less those whose QoS it refused."""
-        return self.count_publishers(topic) - self._refused.get(topic, 0)
+        """Publishers of `topic` in this node's graph whose QoS its readers can match (a
+        volatile or best-effort writer is refused, and would be waited for in vain)."""
+        return sum(_qos.recordable(info.qos_profile)
+                   for info in self.get_publishers_info_by_topic(topic))
 
     def _record(self, kind: Any, topic: str, type_name: str,
                 callback: Callable[[bytes], None]) -> None:
@@ -84,7 +85,6 @@ class MetricsRecorder(Node):
         self.writer.add_topic(topic, type_name, _qos.OFFERED)
 
         def refused(status: Any) -> None:
-            self._refused[topic] = status.total_count
             self.get_logger().error(
                 f'{topic}: a publisher offers a QoS this recorder cannot match (policy '
                 f'{status.last_policy_kind}, {status.total_count} so far): its messages are '

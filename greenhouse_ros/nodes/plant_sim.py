@@ -60,7 +60,7 @@ class PlantSim(Node):
         self._step_zero = _qos.MatchGate(lambda: _qos.unmatched(writers),
                                          self.config.reader_timeout_s, self.get_logger(),
                                          'step 0')
-        self._held: Any = None   # the weather of step 0 until the gate opens, and its poll
+        self._step_zero_poll: Any = None   # a timer holding step 0's weather
         # Raw: the contract's messages are read from their CDR bytes (nodes/_messages.py).
         self.create_subscription(Float64MultiArray, contract.WEATHER.name, self._on_weather,
                                  _qos.SUBSCRIBE, raw=True)
@@ -81,8 +81,8 @@ class PlantSim(Node):
             return self.rejections.report(contract.WEATHER.name, ContractError(
                 f'{contract.WEATHER.name}: step {k} after step {self._step}, not the next'))
         if k == 0 and not self._step_zero.open():
-            if self._held is None:   # polled till then
-                self._held = _qos.wall_timer(self, 0.01, lambda: self._release(data))
+            if self._step_zero_poll is None:   # polled till then
+                self._step_zero_poll = _qos.wall_timer(self, 0.01, lambda: self._release(data))
             return
         if k > 0:
             missed = self._applied_step < k - 1
@@ -105,7 +105,7 @@ class PlantSim(Node):
     def _release(self, weather: bytes) -> None:
         """Measure step 0 once the gate opens (the replayer's repeats may have done it)."""
         if self._step_zero.open():
-            self.destroy_timer(self._held)
+            self.destroy_timer(self._step_zero_poll)
             if self._step < 0:
                 self._on_weather(weather)
 

@@ -200,8 +200,12 @@ def test_the_vapour_input_is_the_indoor_less_the_outdoor_vapour_density():
     """Architecture.vapour_input's feature, by hand: RH over van Henten's RH per vapour density
     at the temperature, less the outdoor humidity, over VAPOUR_FEATURE_SCALE; the recurrent
     layer takes one input more, the window does not."""
-    from greenhouse_ros.learning.networks import (VAPOUR_FEATURE_SCALE, vapour_difference,
-                                                  with_vapour_input)
+    from greenhouse_ros.learning.dataset import FEATURES
+    from greenhouse_ros.learning.networks import (OUTDOOR_HUMIDITY_COLUMN, RH_COLUMN,
+                                                  TEMP_COLUMN, VAPOUR_FEATURE_SCALE,
+                                                  vapour_difference, with_vapour_input)
+    assert [FEATURES[c] for c in (TEMP_COLUMN, RH_COLUMN, OUTDOOR_HUMIDITY_COLUMN)] == \
+        ['y_temp', 'y_rh', 'd_hum']
     from greenhouse_ros.plant.van_henten import rh_per_vapour_density
     predictor = random_predictor('gru', True, 'vapour_input', seed=4)
     a = predictor.architecture

@@ -134,10 +134,7 @@ def test_a_relative_dry_weight_head_is_fitted_kept_and_added_to_a_trained_networ
     """TrainConfig.dry_weight_relative fits (a, b) so that a + b * y0 is dry weight over a
     reference and the relative change spreads as far as the absolute one; the checkpoint keeps
     it; with_relative_dry_weight gives a trained network the head and keeps its weights."""
-    episodes, window = toy_episodes(), 6
-    index = windows(episodes, window)
-    architecture = Architecture(arch='gru', window=window, residual=True)
-    config = TrainConfig(epochs=1, batch=32, lr=1e-3, standardize_change=True)
+    episodes, window, index, architecture, config = _residual_setup()
     relative, _ = train(episodes, index, architecture, replace(config, dry_weight_relative=True))
     a, b = relative.architecture.dry_weight_relative
     _, target, current = _rows(episodes, index, window)
@@ -184,19 +181,25 @@ def test_a_relative_dry_weight_head_is_fitted_kept_and_added_to_a_trained_networ
         with_relative_dry_weight(plain, episodes, index, saturation_g_m2=0.0)
 
 
+def _residual_setup():
+    """Toy episodes, window 6, their windows, a residual GRU and a one-epoch training."""
+    episodes, window = toy_episodes(), 6
+    return (episodes, window, windows(episodes, window),
+            Architecture(arch='gru', window=window, residual=True),
+            TrainConfig(epochs=1, batch=32, lr=1e-3, standardize_change=True))
+
+
 def test_a_vapour_input_is_set_from_the_feature_scaler_kept_and_added_to_a_trained_network(
         tmp_path):
     """TrainConfig.vapour_input takes the feature's scaling from the feature scaler; the
     checkpoint keeps it; with_vapour_input gives a trained network the input with zero
     weights, so it predicts as before, once."""
-    episodes, window = toy_episodes(), 6
-    index = windows(episodes, window)
-    architecture = Architecture(arch='gru', window=window, residual=True)
-    config = TrainConfig(epochs=1, batch=32, lr=1e-3, standardize_change=True)
+    episodes, window, index, architecture, config = _residual_setup()
     trained, _ = train(episodes, index, architecture, replace(config, vapour_input=True))
     low, high = trained.feature_scaler.low, trained.feature_scaler.high
+    columns = [FEATURES.index(name) for name in ('y_temp', 'y_rh', 'd_hum')]
     assert trained.architecture.vapour_input == pytest.approx(
-        tuple(v for c in (5, 6, 10) for v in (low[c], high[c] - low[c])))
+        tuple(v for c in columns for v in (low[c], high[c] - low[c])))
     save_checkpoint(trained, tmp_path / 'vapour')
     back = load_checkpoint(tmp_path / 'vapour')
     assert back.architecture.vapour_input == trained.architecture.vapour_input
@@ -218,10 +221,7 @@ def test_a_vapour_head_is_set_from_the_target_scaler_kept_and_added_to_a_trained
     """TrainConfig.vapour_head takes the head's temperature and RH ranges from the target
     scaler; the checkpoint keeps it; with_vapour_head gives a trained network the head,
     its weights kept, once."""
-    episodes, window = toy_episodes(), 6
-    index = windows(episodes, window)
-    architecture = Architecture(arch='gru', window=window, residual=True)
-    config = TrainConfig(epochs=1, batch=32, lr=1e-3, standardize_change=True)
+    episodes, window, index, architecture, config = _residual_setup()
     trained, _ = train(episodes, index, architecture, replace(config, vapour_head=True))
     low, high = trained.target_scaler.low, trained.target_scaler.high
     assert trained.architecture.vapour_head == pytest.approx(

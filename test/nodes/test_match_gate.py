@@ -88,3 +88,14 @@ def test_the_recorder_needs_the_rows_writers_and_the_others_it_has_discovered():
     for reader in readers.values():
         reader.matched = 2
     assert _qos.unmatched_writers(readers, discovered.__getitem__) == []
+
+
+def test_the_recorder_waits_only_for_writers_it_can_match():
+    """A volatile or best-effort writer is refused by the recorder's readers: counted as
+    recordable, it would hold the start for the replayer's whole start-up timeout."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    assert _qos.recordable(_qos.PUBLISH)
+    assert not _qos.recordable(_qos.SUBSCRIBE)   # volatile
+    assert not _qos.recordable(QoSProfile(depth=10))   # ROS's default: volatile
+    assert not _qos.recordable(QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                          durability=DurabilityPolicy.TRANSIENT_LOCAL))
