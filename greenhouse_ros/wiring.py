@@ -63,8 +63,10 @@ NEURAL_MPC = MPCConfig(
     # checkpoint (neural_mpc_config; models/MODEL_CARD.md); a model that carries none plans
     # with these. Since 2026-12-22 the GRU default carries its own too: the offset-free
     # correction, which holds the bound with 0.12 °C (inside the prediction at gain 0.25,
-    # correction_mode 'window', since 2026-12-23; the default since 2026-12-24,
-    # `gru_seed_average`, the mean of three seeds of that model's recipe, carries the same).
+    # correction_mode 'window', since 2026-12-23; `gru_seed_average`, the default of
+    # 2026-12-24, the mean of three seeds of that model's recipe, carries the same; the
+    # default since 2026-12-25, `gru_more_weather_average`, the same with 0.15 °C: with 0.12 it
+    # missed the night bound at dusk on 1.3 % of paper-week's steps).
     tightening=BoundTightening(temp_c=(0.22, 0.5), rh_pct=(0.5, 1.0), temp_high_c=(0.2, 0.2),
                                co2_ppm=(15.0, 15.0), temp_high_at_night=False))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""

@@ -1,6 +1,7 @@
 """The shipped predictors: the paper's architecture, and better than persistence on new data."""
 
 import functools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,12 +72,9 @@ ROLLOUT_ONLY = MODELS / 'gru_rollout'
 INPUT_WEIGHTED = 'gru_input_weighted'
 """The GRU default of 2026-12-18 to 2026-12-21, shipped for comparison: the recipe of the
 defaults since without the relative dry-weight head."""
-SEED_1 = 'gru_dw_relative'
-"""The GRU default of 2026-12-21 to 2026-12-24, shipped for comparison: the default's recipe,
-one seed."""
-CORRECTED = 'gru_corrected_rollout'
-"""The GRU default for part of 2026-12-24, shipped for comparison: the default's recipe with
-its roll-out epochs on the prediction as the offset-free correction corrects it, one seed."""
+SEED_AVERAGE = 'gru_seed_average'
+"""The GRU default of 2026-12-24, shipped for comparison: the mean of three seeds of the
+default's recipe on `data/jac_mix` alone, without RH's one-step weight."""
 
 
 def _dry_weight_derivative(path, episode):
@@ -166,62 +164,86 @@ def test_weighting_ventilations_pairs_brings_its_value_by_day_closer():
     assert gates[INPUT_WEIGHTED]['dw_co2_day_3h'].passed, table
 
 
-def test_the_gru_default_is_an_average_of_seeds_and_meets_every_gate():
-    """The GRU default since 2026-12-24, `gru_seed_average`: the mean of the weights of three
-    runs of `gru_dw_relative`'s recipe (`gru_input_weighted`'s with dry weight's change
-    proportional to the crop, `train --dry-weight-relative`) that differ in the seed of their
-    second command alone (`greenhouse-ros average`; models/MODEL_CARD.md). Dry weight's answer
-    to CO2 by day and to heating at night within the issue's 30 % of van Henten's after 3 h,
-    where `gru_input_weighted` misses heating at night, a young crop's CO2 step by day valued
-    three times closer; CO2's by day after 6 h nearer than with the recipe's seed 1
-    (`gru_dw_relative`), not as near as `gru_corrected_rollout`'s seed; every gate of a
-    default passed. Its price against `gru_input_weighted`: one step ahead its dry-weight
-    error on an unseen record is more than twice as large (the head multiplies the network's
-    error by the crop)."""
+def test_the_gru_default_is_an_average_of_seeds_on_more_weather_and_meets_every_gate():
+    """The GRU default since 2026-12-25, `gru_more_weather_average`: `gru_seed_average`'s
+    recipe (the mean of the weights of three second-command seeds from one first model,
+    `greenhouse-ros average`) on two more years of real weather (`data/jac_more`, KNMI 2011
+    and 2012, beside `data/jac_mix`) with RH's one-step error weighted 2 in the first command
+    alone; planning with 0.15 °C at the first stage where the default before had 0.12. Dry
+    weight's answer to CO2 by day and to heating at night within the issue's 30 % of van
+    Henten's after 3 h, heating's also after 6 h, and both nearer than `gru_seed_average`'s
+    after 6 h; more signs right; every gate of a default passed, RH under measured CO2 one
+    step ahead the tighter of the two (the gate the data without the weight failed,
+    models/MODEL_CARD.md). Its price: a ventilation step by day is valued further off its
+    cost, and one step ahead its dry-weight error on an unseen record is still more than
+    twice `gru_input_weighted`'s (the relative head multiplies the network's error by the
+    crop)."""
     from greenhouse_ros.learning.acceptance import all_passed, gates_markdown, one_step_gates
     name = DEFAULTS['gru']
-    assert name == 'gru_seed_average'
+    assert name == 'gru_more_weather_average'
     default_model = load_default('gru')
+    before = load_checkpoint(MODELS / SEED_AVERAGE)
     assert default_model.architecture.dry_weight_relative is not None
+    assert [Path(d).name for d in default_model.info['data']] == ['jac_mix', 'jac_more']
+    assert [Path(d).name for d in before.info['data']] == ['jac_mix']
     members = default_model.info['average_of']
-    assert [m['rollout']['config']['seed'] for m in members] == [1, 2, 3]
-    assert {m['rollout']['config'].get('correction_gain', 0) for m in members} == {0}
-    assert default_model.info[BACK_OFF] == load_checkpoint(MODELS / SEED_1).info[BACK_OFF]
+    assert [m['rollout']['config']['seed'] for m in members] == [4, 5, 6]
+
+    def recipe(member, stage, *changed):
+        config = dict(member[stage]['config'])
+        return {key: value for key, value in config.items() if key not in ('seed',) + changed}
+    # The second command is the default before's; the first differs in RH's weight alone
+    # (and in keys that the file format gained since, at their neutral values).
+    old = before.info['average_of'][0]
+    assert {m['rollout']['config']['correction_anchor_weight'] for m in members} == {0}
+    assert all(recipe(m, 'rollout', 'correction_anchor_weight') == recipe(old, 'rollout')
+               for m in members)
+    assert {m['jacobian_phase']['config']['rarer_sign_weight'] for m in members} == {1}
+    assert all(recipe(m, 'jacobian_phase', 'rarer_sign_weight', 'output_weights')
+               == recipe(old, 'jacobian_phase', 'output_weights') for m in members)
+    assert [m['jacobian_phase']['config']['output_weights'] for m in members] == \
+        [[1, 1, 1, 2]] * 3
+    assert old['jacobian_phase']['config']['output_weights'] == [1, 1, 1, 1]
+    assert default_model.info[BACK_OFF] == {**before.info[BACK_OFF], 'temp_c': [0.15, 0.5]}
+    assert before.info[BACK_OFF]['temp_c'] == [0.12, 0.5]
+
     gates = {n: {g.what: g for g in shipped_response_gates(n, 'gru')}
-             for n in (name, INPUT_WEIGHTED, SEED_1, CORRECTED)}
+             for n in (name, SEED_AVERAGE)}
     table = gates_markdown({n: list(g.values()) for n, g in gates.items()})
-    default = gates[name]
+    default, seed_average = gates[name], gates[SEED_AVERAGE]
     assert all_passed(list(default.values())), table
     for key in ('dw_co2_day_3h', 'dw_heat_night_3h', 'dw_heat_night_6h'):
         assert default[key].value < 0.3, table
-    assert gates[INPUT_WEIGHTED]['dw_heat_night_6h'].value > 0.3, table
-    key = 'dw_co2_day_6h (reported)'
-    assert gates[CORRECTED][key].value < 0.3 < default[key].value < gates[SEED_1][key].value, \
-        table
-    young = 'u_co2 by day, young crop: value error / cost (reported)'
-    assert default[young].value < gates[INPUT_WEIGHTED][young].value / 2, table
+    for key in ('dw_heat_night_6h', 'dw_co2_day_6h (reported)', 'dw_co2_day_3h'):
+        assert default[key].value < seed_average[key].value, table
+    assert default['all signs'].value > seed_average['all signs'].value, table
+    key = 'u_vent by day: value error / cost (reported)'
+    assert default[key].value > seed_average[key].value, table
     one_step = {n: {g.header: g for g in one_step_gates(p)}
-                for n, p in ((name, default_model),
+                for n, p in ((name, default_model), (SEED_AVERAGE, before),
                              (INPUT_WEIGHTED, load_checkpoint(MODELS / INPUT_WEIGHTED)))}
     table = gates_markdown({n: list(g.values()) for n, g in one_step.items()})
     assert all_passed(list(one_step[name].values())), table
+    key = 'measured CO2: RH (< 0.40)'
+    assert one_step[name][key].value < one_step[SEED_AVERAGE][key].value, table
     key = 'unseen: dry weight (reported) (< inf)'
     assert one_step[name][key].value > 2 * one_step[INPUT_WEIGHTED][key].value, table
 
 
 def test_each_shipped_default_plans_with_the_back_off_it_was_measured_with():
     # The GRU default plans with the offset-free correction inside its prediction at gain
-    # 0.25, which lets it keep 0.12 °C inside the temperature minimum at the first stage
-    # (NEURAL_MPC: 0.22 and no correction, for a model that carries none); the LSTM default
-    # kept more of MPC24's gain with 0.15 and without the correction (which cost its long
-    # horizons on paper-week), so its checkpoint carries that margin and nothing else
-    # (MODEL_CARD.md).
+    # 0.25, which let the GRU defaults of 2026-12-23/24 keep 0.12 °C inside the temperature
+    # minimum at the first stage (NEURAL_MPC: 0.22 and no correction, for a model that
+    # carries none); the default since 2026-12-25 missed the night bound at dusk with 0.12
+    # (1.3 % of paper-week's steps) and holds it with 0.15. The LSTM default kept more of
+    # MPC24's gain with 0.15 and without the correction (which cost its long horizons on
+    # paper-week), so its checkpoint carries that margin and nothing else (MODEL_CARD.md).
     from dataclasses import replace
 
     from greenhouse_ros.wiring import make_controller, NEURAL_MPC, neural_mpc_config
     assert neural_mpc_config('gru') == replace(
         NEURAL_MPC, output_correction=0.25, correction_mode='window',
-        tightening=replace(NEURAL_MPC.tightening, temp_c=(0.12, 0.5)))
+        tightening=replace(NEURAL_MPC.tightening, temp_c=(0.15, 0.5)))
     assert make_controller('gru', horizon=6).primary.ocp.window_correction
     assert NEURAL_MPC.tightening.temp_c == (0.22, 0.5) and NEURAL_MPC.output_correction == 0
     lstm = neural_mpc_config('lstm')

@@ -95,12 +95,12 @@ def test_declare_config_accepts_an_integer_for_a_float_and_validates():
 @pytest.mark.parametrize('model, line', [
     ('lstm', 'lstm6: model lstm, horizon 6, backend casadi, back-off Tmin +0.15->0.5 °C, '
              'RH max -0.5->1 %, Tmax -0.2->0.2 °C by day, CO2 max -15->15 ppm\n'),
-    ('gru', 'gru6: model gru, horizon 6, backend casadi, back-off Tmin +0.12->0.5 °C, '
+    ('gru', 'gru6: model gru, horizon 6, backend casadi, back-off Tmin +0.15->0.5 °C, '
             'RH max -0.5->1 %, Tmax -0.2->0.2 °C by day, CO2 max -15->15 ppm, '
             'output correction 0.25 (window)\n')])
 def test_the_controller_node_logs_the_back_off_it_plans_with(capfd, model, line):
-    # Each default carries its own first-stage margin (the LSTM's 0.15 °C, the GRU's 0.12
-    # with its output correction; NEURAL_MPC has 0.22 and none): a run's log says which.
+    # Each default carries its own back-off (the LSTM's 0.15 °C, the GRU's 0.15 with its
+    # output correction; NEURAL_MPC has 0.22 and none): a run's log says which.
     import rclpy
     from rclpy.parameter import Parameter
 
