@@ -56,7 +56,8 @@ class MPCConfig:
     """How far IPOPT moves a warm start into the interior of its bounds (its
     warm_start_bound_push, _mult_bound_push and _slack_bound_push)."""
     max_wall_time_s: float = 2.0
-    """Time budget per solve [s]; beyond it the fallback acts."""
+    """Time budget per solve [s]; beyond it the fallback acts. math.inf: none, for offline
+    work whose result must not depend on how busy the machine is (`dataset`'s episodes)."""
     hessian: str = 'exact'
     """'exact', 'limited-memory' (L-BFGS, IPOPT only) or 'gauss-newton' (the objective's
     Hessian alone, plus `regularization`: no second derivatives of the model, which for a

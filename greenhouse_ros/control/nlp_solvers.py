@@ -19,6 +19,7 @@ formulation, not as a branch in the MPC.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, Callable
 
 import casadi as ca
@@ -154,13 +155,14 @@ def ipopt(ocp: EconomicOCP, c: MPCConfig) -> NLPSolver:
     options.update({
         'ipopt.print_level': 0, 'ipopt.sb': 'yes',
         'ipopt.tol': c.tol, 'ipopt.acceptable_tol': max(1e-4, 10 * c.tol),
-        'ipopt.max_iter': c.max_iter, 'ipopt.max_wall_time': c.max_wall_time_s,
-        'ipopt.linear_solver': 'mumps', 'ipopt.warm_start_init_point': 'yes',
-        'ipopt.mu_init': c.mu_init,
+        'ipopt.max_iter': c.max_iter, 'ipopt.linear_solver': 'mumps',
+        'ipopt.warm_start_init_point': 'yes', 'ipopt.mu_init': c.mu_init,
         **{f'ipopt.warm_start_{which}_push': c.warm_start_push
            for which in ('bound', 'mult_bound', 'slack_bound')},
         'ipopt.hessian_approximation': ('limited-memory' if c.hessian == 'limited-memory'
                                         else 'exact')})
+    if math.isfinite(c.max_wall_time_s):   # none: IPOPT's own default (no limit)
+        options['ipopt.max_wall_time'] = c.max_wall_time_s
     return NLPSolver('ipopt', ca.nlpsol('economic_mpc', 'ipopt', ocp.nlp, options), SUCCESS,
                      real_time=False)
 

@@ -318,6 +318,13 @@ def vary_outdoor_co2(weather: Weather, seed: int) -> Weather:
     return replace(weather, d=d, source=f'{weather.source} (outdoor CO2 varied)')
 
 
+OFFLINE_WALL_TIME_S = math.inf
+"""An episode's MPC solves without a time budget: an episode is offline data, the same on
+any machine and executor. With the real-time 2 s, a solve stretched past it by a busy
+machine makes the fallback act and the data differ (once, with the test suite and three
+trainings on two cores, a Ray worker's episode differed from this process's)."""
+
+
 def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = None) -> Episode:
     """Run one scenario's closed loop and return its arrays (T = steps + 1 rows)."""
     weather = _open(scenario.weather, datetime.fromisoformat(scenario.start), scenario.days)
@@ -336,12 +343,14 @@ def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = Non
         from greenhouse_ros.wiring import make_controller, neural_mpc_config
         base = neural_mpc_config(scenario.policy, scenario.checkpoint)
         neural = make_controller(scenario.policy, horizon=scenario.horizon,
+                                 max_wall_time_s=OFFLINE_WALL_TIME_S,
                                  checkpoint=scenario.checkpoint,
                                  mpc_config=replace(base, bounds=bounds, parallel_threads=1))
         controller = PerturbedController(neural, scenario.perturbation, scenario.seed)
     else:
         mpc = EconomicMPC(VanHentenPrediction(),
-                          MPCConfig(horizon=scenario.horizon, bounds=bounds))
+                          MPCConfig(horizon=scenario.horizon, bounds=bounds,
+                                    max_wall_time_s=OFFLINE_WALL_TIME_S))
         controller = PerturbedController(mpc, scenario.perturbation, scenario.seed)
     trajectory = run_closed_loop(controller, weather, x0=np.array(scenario.x0),
                                  forecast_steps=scenario.horizon, progress=progress)

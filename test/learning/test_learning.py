@@ -346,6 +346,24 @@ def test_half_day_cycles_are_episodes_of_their_own_from_their_own_start():
     np.testing.assert_array_equal(episode.d[:len(noon)], noon.d)   # T = steps + 1 rows
 
 
+def test_an_episode_is_the_same_however_long_its_solves_take(monkeypatch):
+    # Offline data must not depend on how busy the machine is: with the real-time budget of
+    # 2 s a stretched solve made the fallback act, and a Ray worker's episode once differed
+    # from this process's. A clock on which every solve takes 10 s changes nothing.
+    from types import SimpleNamespace
+
+    from greenhouse_ros.control import economic_mpc
+    from greenhouse_ros.learning.dataset import plan_scenarios, run_episode
+    scenario = replace(plan_scenarios(['synthetic'], days=40)[0], days=0.1)
+    assert scenario.policy == 'mpc'
+    expected = run_episode(scenario)
+    ticks = iter(range(0, 10**9, 10))
+    monkeypatch.setattr(economic_mpc, 'time', SimpleNamespace(perf_counter=lambda: next(ticks)))
+    slow = run_episode(scenario)
+    for name in ('d', 'u', 'y'):
+        np.testing.assert_array_equal(getattr(slow, name), getattr(expected, name), name)
+
+
 def test_a_plan_with_one_episode_id_twice_is_refused(tmp_path):
     from greenhouse_ros.learning.dataset import generate_dataset, plan_scenarios
     with pytest.raises(ConfigError, match="episode_id='synthetic-20140101': planned twice"):
