@@ -429,14 +429,19 @@ def test_recipe_seeds_bench_averages_each_recipe_and_pairs_the_later_ones_by_see
     assert text.count('avg_a') == 1
 
 
+SEED_AVERAGE = 'gru_seed_average'
+"""The GRU default of 2026-12-24 (a shipped average of seeds fine-tuned from the first model of
+`gru_corrected_rollout`)."""
+
+
 def test_recipe_seeds_bench_runs_each_checkpoint_on_each_scenario():
     models = Path(__file__).resolve().parents[1] / 'greenhouse_ros' / 'models'
     result = subprocess.run(
         [sys.executable, str(BENCH / 'bench_recipe_seeds.py'), '--horizon', '4', '--days',
          '0.05', '--scenarios', 'paper-week', '--jobs', '2',
          '--recipe', 'old', str(models / 'gru_corrected_rollout'),
-         '--recipe', 'new', str(models / DEFAULTS['gru']),
-         '--recipe', 'both', str(models / 'gru_corrected_rollout'), str(models / DEFAULTS['gru']),
+         '--recipe', 'new', str(models / SEED_AVERAGE),
+         '--recipe', 'both', str(models / 'gru_corrected_rollout'), str(models / SEED_AVERAGE),
          '--average'],
         capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
@@ -445,6 +450,7 @@ def test_recipe_seeds_bench_runs_each_checkpoint_on_each_scenario():
             if line.startswith('| ')}
     assert 'gru_corrected_rollout' in rows['old'] and '**old: mean of 1**' in rows
     assert rows['new'].endswith(' tied of 1) |')   # the paired row
-    # Both shipped GRUs were fine-tuned from one first model, so they average into one.
+    # Both shipped GRUs were fine-tuned from one first model, so they average into one (the
+    # GRU default since 2026-12-25 descends from another: `average` refuses to mix the two).
     assert ' on the mean, ' in rows['**both: average of 2**']
     assert 'both_average' in rows['**both: average of 2**']
