@@ -66,7 +66,7 @@ NEURAL_MPC = MPCConfig(
     # correction_mode 'window', since 2026-12-23; `gru_seed_average`, the default of
     # 2026-12-24, the mean of three seeds of that model's recipe, carries the same; the
     # default since 2026-12-25, `gru_more_weather_average`, the same with 0.15 °C: with 0.12 it
-    # missed the night bound at dusk on 1.3 % of paper-week's steps).
+    # broke the temperature minimum on 1.34 % of paper-week's steps, the extra ones at dusk).
     tightening=BoundTightening(temp_c=(0.22, 0.5), rh_pct=(0.5, 1.0), temp_high_c=(0.2, 0.2),
                                co2_ppm=(15.0, 15.0), temp_high_at_night=False))
 """The neural MPC's solver settings (README, "Solvers": the measured trade-off behind them)."""

@@ -322,7 +322,8 @@ OFFLINE_WALL_TIME_S = math.inf
 """An episode's MPC solves without a time budget: an episode is offline data, the same on
 any machine and executor. With the real-time 2 s, a solve stretched past it by a busy
 machine makes the fallback act and the data differ (once, with the test suite and three
-trainings on two cores, a Ray worker's episode differed from this process's)."""
+trainings on two cores, a Ray worker's episode differed from this process's; a stretched
+solve is the likeliest cause, not proven)."""
 
 
 def run_episode(scenario: Scenario, progress: Callable[[int], None] | None = None) -> Episode:

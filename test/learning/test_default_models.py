@@ -234,10 +234,11 @@ def test_each_shipped_default_plans_with_the_back_off_it_was_measured_with():
     # The GRU default plans with the offset-free correction inside its prediction at gain
     # 0.25, which let the GRU defaults of 2026-12-23/24 keep 0.12 °C inside the temperature
     # minimum at the first stage (NEURAL_MPC: 0.22 and no correction, for a model that
-    # carries none); the default since 2026-12-25 missed the night bound at dusk with 0.12
-    # (1.3 % of paper-week's steps) and holds it with 0.15. The LSTM default kept more of
-    # MPC24's gain with 0.15 and without the correction (which cost its long horizons on
-    # paper-week), so its checkpoint carries that margin and nothing else (MODEL_CARD.md).
+    # carries none); the default since 2026-12-25 broke the temperature minimum with 0.12
+    # (1.34 % of paper-week's steps, the extra ones at dusk) and holds it with 0.15. The
+    # LSTM default kept more of MPC24's gain with 0.15 and without the correction (which cost
+    # its long horizons on paper-week), so its checkpoint carries that margin and nothing else
+    # (MODEL_CARD.md).
     from dataclasses import replace
 
     from greenhouse_ros.wiring import make_controller, NEURAL_MPC, neural_mpc_config

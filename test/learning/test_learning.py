@@ -349,7 +349,8 @@ def test_half_day_cycles_are_episodes_of_their_own_from_their_own_start():
 def test_an_episode_is_the_same_however_long_its_solves_take(monkeypatch):
     # Offline data must not depend on how busy the machine is: with the real-time budget of
     # 2 s a stretched solve made the fallback act, and a Ray worker's episode once differed
-    # from this process's. A clock on which every solve takes 10 s changes nothing.
+    # from this process's (the likeliest cause). A clock on which every solve takes 10 s
+    # changes nothing.
     from types import SimpleNamespace
 
     from greenhouse_ros.control import economic_mpc
