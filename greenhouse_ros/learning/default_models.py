@@ -14,17 +14,17 @@ DEFAULTS = {'gru': 'gru_more_weather_average', 'lstm': 'lstm_jacobian_young'}
 of `gru_seed_average` (below) on more data (KNMI 2011 and 2012 beside KNMI 2008, 2010 and
 synthetic years 1-2) with RH's one-step error weighted 2 in its first command, the mean of
 three second-command seeds (4-6) from a first model of seed 2, planning with a first-stage
-temperature margin of 0.15 °C (0.12 °C missed the night bound at dusk on 1.3 % of
-`paper-week`'s steps). A first model of seed 1 with its own three seeds agreed: both above
-`gru_seed_average` on all four scenarios; the seed-2 one chosen by the rule fixed before
-(the higher share on the three trained-on scenarios). `gru_seed_average` (the GRU default
-of 2026-12-24, kept for comparison): the mean of the weights (`greenhouse-ros average`) of
-three runs of `gru_dw_relative`'s recipe that differ in the seed of their second command
-alone: roll-outs of the MPC's own prediction, then the plant's one-step derivative with the
-young crop weighted and dry weight's change proportional to the crop (`train
---dry-weight-relative`), then roll-out epochs with that term kept (young-crop pairs x30), the
-horizon sum of dry weight's response weighted 60 and the pairs that step ventilation x5,
-CO2 x2.
+temperature margin of 0.15 °C (with 0.12 °C it broke the temperature minimum on 1.34 % of
+`paper-week`'s steps, the extra ones at dusk). A first model of seed 1 with its own three
+seeds agreed: both above `gru_seed_average` on all four scenarios; the seed-2 one chosen by
+the rule fixed before (the higher share on the three trained-on scenarios).
+`gru_seed_average` (the GRU default of 2026-12-24, kept for comparison): the mean of the
+weights (`greenhouse-ros average`) of three runs of `gru_dw_relative`'s recipe that differ
+in the seed of their second command alone: roll-outs of the MPC's own prediction, then the
+plant's one-step derivative with the young crop weighted and dry weight's change
+proportional to the crop (`train --dry-weight-relative`), then roll-out epochs with that
+term kept (young-crop pairs x30), the horizon sum of dry weight's response weighted 60 and
+the pairs that step ventilation x5, CO2 x2.
 `gru_dw_relative` (the GRU default of 2026-12-21: that recipe's seed 1) and
 `gru_corrected_rollout` (for part of 2026-12-24: the recipe with its roll-out epochs on the
 prediction as the offset-free correction corrects it, worse by its seeds' mean) ship for
