@@ -454,3 +454,20 @@ def test_recipe_seeds_bench_runs_each_checkpoint_on_each_scenario():
     # GRU default since 2026-12-25 descends from another: `average` refuses to mix the two).
     assert ' on the mean, ' in rows['**both: average of 2**']
     assert 'both_average' in rows['**both: average of 2**']
+
+
+def test_casadi_gil_bench_prints_each_call_beside_a_busy_thread():
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_casadi_gil.py'), '--size', '30',
+                             '--map', '200'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    rows = [[c.strip() for c in line.strip('|').split('|')]
+            for line in result.stdout.splitlines() if line.startswith('| ') and '---' not in line]
+    assert [row[0] for row in rows[1:]] == ['CasADi Function call (mapped)', 'IPOPT solve']
+    for row in rows[1:]:
+        alone, beside, rate, short, slowdown, slowdown_short = (float(v) for v in row[1:])
+        assert rate > 0, row   # the counting thread ran while CasADi worked
+        # The ratios are of the printed times, up to their rounding (0.05 ms each).
+        for ratio, time_ms in ((slowdown, beside), (slowdown_short, short)):
+            bound = time_ms / alone * (0.05 / alone + 0.05 / time_ms) + 0.005
+            assert abs(ratio - time_ms / alone) <= bound, row
+    assert re.search(r'IPOPT iterations a solve: \d+', result.stdout), result.stdout
