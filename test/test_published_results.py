@@ -82,6 +82,7 @@ def test_the_readmes_closed_loop_targets_are_the_ones_table5_makes():
 
 def test_the_targets_table_marks_what_the_results_miss(tmp_path, monkeypatch):
     tool = _targets_tool()
+    assert (tool.SCENARIOS, tool.UNSEEN) == (SCENARIOS, UNSEEN)   # one list of the scenarios
     for scenario in SCENARIOS:
         table = json.loads((RESULTS / scenario / 'table5.json').read_text())
         if scenario == 'synthetic-40':

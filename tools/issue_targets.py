@@ -79,14 +79,17 @@ def _closed_loop_targets() -> list[tuple[str, Cell]]:
         share = ratio('epi_hfl_m2')(r)
         return f'{100 * share:.1f} % {_mark(share >= 0.97)}'
 
+    def share(r: dict) -> str:
+        pct = r['gru24']['gain_share_of_mpc24_pct']
+        return f'{pct:.1f} % {_mark(pct >= 75)}'
+
     def heating(r: dict) -> str:
         times = ratio('heating_kwh_m2')(r)
         return f'{times:.2f} {_mark(times <= 1.25)}'
 
     return [
         ("GRU24 EPI / MPC24's (≥ 97 %)", epi),
-        ("GRU24 share of MPC24's gain over the thermostat (≥ 75 %)",
-         lambda r: _share(r['gru24']['gain_share_of_mpc24_pct'])),
+        ("GRU24 share of MPC24's gain over the thermostat (≥ 75 %)", share),
         ('GRU24 temperature violations (≤ 1 % of the steps)', at_most('temp_violation_pct', 1)),
         ("GRU24 RH violations (≤ 1 %; MPC24's and the oracle's beside)", rh),
         ("GRU24 heating / MPC24's (≤ 1.25)", heating),
@@ -96,10 +99,6 @@ def _closed_loop_targets() -> list[tuple[str, Cell]]:
         ("the oracle's EPI [Hfl m-2] (the limit); its share in MPC24 and GRU24 (reported)",
          oracle),
     ]
-
-
-def _share(pct: float) -> str:
-    return f'{pct:.1f} % {_mark(pct >= 75)}'
 
 
 def closed_loop_markdown() -> str:
